@@ -1,0 +1,6 @@
+"""The math core of pam_actuator: numpy/scipy only, no ROS imports.
+
+Modules: :mod:`.model` (eq. 1-15), :mod:`.geometry` (eq. 3-6), :mod:`.allocator` (eq. 16-20),
+:mod:`.filters` and :mod:`.controllers` (eq. 21-31), :mod:`.twin`, :mod:`.scenarios`,
+:mod:`.metrics`, :mod:`.experiment`, :mod:`.params` (the parameter spec).
+"""

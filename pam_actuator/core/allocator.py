@@ -1,0 +1,230 @@
+"""Joint torque and stiffness to the two muscle force references, eq. (4)-(20).
+
+Eq. (4) and (16) are linear in the force references once the lengths are known:
+
+    T = r (F_a - F_b)                                                    eq. (4)
+    K = r^2 (zeta (U_a + U_b) - Psi_a - Psi_b + W_a (F_a + gamma_a) + W_b (F_b + gamma_b))
+                                                                         eq. (16)
+
+so with ``F_b = F_a - T/r`` (eq. 20), K is affine in F_a with slope ``r^2 (W_a + W_b)`` and
+eq. (19) is its root.  That makes feasibility exact and cheap: every constraint on a muscle
+(``F >= F_min``, ``0 <= P = (F + gamma)/beta <= P_max``) is an interval of F_a, the torque is
+feasible iff their intersection is non-empty, and the feasible stiffness interval is K at the
+two ends of it.  Torque comes first: an infeasible torque is clipped to the nearest feasible
+one, then the stiffness to the feasible interval for that torque.  ``W_a + W_b`` near zero
+(stiffness that co-contraction cannot change) falls back to the least co-contraction.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from .geometry import Geometry
+from .model import MuscleModel, MuscleParams
+
+__all__ = ['Allocation', 'Allocator', 'AllocatorLimits', 'stiffness_estimate']
+
+
+class Allocation(NamedTuple):
+    """Result of one allocation (all SI).
+
+    force_a_n, force_b_n : force references, N (>= force_min, pressures within bounds).
+    pressure_a_pa, pressure_b_pa : the model's pressures for them, Pa.
+    torque_nm, stiffness_nm_per_rad : what the references realise (after any clipping).
+    stiffness_min_nm_per_rad, stiffness_max_nm_per_rad : feasible stiffness interval at this
+        torque and angle.
+    torque_clipped, stiffness_clipped, degenerate, input_clipped : what was done; input_clipped
+        means the angle or rate was outside the model's range and was clamped, or a muscle's
+        model was not usable there (beta or V <= 0).
+    """
+
+    force_a_n: float
+    force_b_n: float
+    pressure_a_pa: float
+    pressure_b_pa: float
+    torque_nm: float
+    stiffness_nm_per_rad: float
+    stiffness_min_nm_per_rad: float
+    stiffness_max_nm_per_rad: float
+    torque_clipped: bool
+    stiffness_clipped: bool
+    degenerate: bool
+    input_clipped: bool
+
+    @property
+    def saturated(self) -> bool:
+        """True if anything was clipped or the solution was degenerate."""
+        return self.torque_clipped or self.stiffness_clipped or self.degenerate or self.input_clipped
+
+
+class AllocatorLimits(NamedTuple):
+    """Limits of the allocator.
+
+    pressure_max_pa > 0, force_min_n >= 0, torque_max_nm > 0,
+    stiffness range [stiffness_min, stiffness_max] N m/rad, degenerate_w > 0 (1/m),
+    angle_max_rad > 0: |theta - theta0| beyond which the model is not trusted (clamped),
+    rate_max_mps > 0: |L'| beyond which the friction model is not trusted (clamped).
+    """
+
+    pressure_max_pa: float = 8.0e5
+    force_min_n: float = 20.0
+    torque_max_nm: float = 70.0
+    stiffness_min_nm_per_rad: float = 0.0
+    stiffness_max_nm_per_rad: float = 200.0
+    degenerate_w: float = 1e-9
+    angle_max_rad: float = 1.0
+    rate_max_mps: float = 2.0
+
+
+class Allocator:
+    """Force references from torque and stiffness references, eq. (16)-(20), with saturation.
+
+    Parameters
+    ----------
+    geometry : Geometry
+    model_a, model_b : MuscleModel
+        The controller's models of the two muscles (smoothed friction sign).
+    limits : AllocatorLimits
+    """
+
+    def __init__(self, geometry: Geometry, model_a: MuscleModel, model_b: MuscleModel,
+                 limits: AllocatorLimits = AllocatorLimits()) -> None:
+        self.geometry = geometry
+        self.model_a = model_a
+        self.model_b = model_b
+        self.limits = limits
+        self._safe = self._fallback()
+
+    @classmethod
+    def from_settings(cls, settings) -> 'Allocator':
+        """Build from :class:`~pam_actuator.core.params.Settings`."""
+        vs, zeta = settings['model.friction_smoothing_mps'], settings['model.zeta_pa']
+        ma = MuscleModel(MuscleParams.from_mapping(settings.section('model.a')), vs, zeta)
+        mb = MuscleModel(MuscleParams.from_mapping(settings.section('model.b')), vs, zeta)
+        lim = settings.section('limits')
+        return cls(Geometry.from_settings(settings), ma, mb, AllocatorLimits(
+            lim['pressure_max_pa'], lim['force_min_n'], lim['torque_max_nm'],
+            lim['stiffness_min_nm_per_rad'], lim['stiffness_max_nm_per_rad'],
+            lim['degenerate_w']))
+
+    def _fallback(self) -> Allocation:
+        f = self.limits.force_min_n
+        return Allocation(f, f, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, True, True, True, True)
+
+    def step(self, torque_nm: float, stiffness_nm_per_rad: float, theta_rad: float,
+             theta_rate_rad_s: float = 0.0) -> Allocation:
+        """Allocate one torque and stiffness reference at the measured joint state.
+
+        Parameters
+        ----------
+        torque_nm : float
+            T_r, N m.
+        stiffness_nm_per_rad : float
+            K_r, N m/rad.
+        theta_rad, theta_rate_rad_s : float
+            Measured joint angle (rad) and velocity (rad/s): the lengths and rates of eq. (3).
+
+        Returns
+        -------
+        Allocation
+            Never NaN.  Non-finite inputs raise ``ValueError`` naming the input.
+        """
+        for name, value in (('torque_nm', torque_nm), ('stiffness_nm_per_rad', stiffness_nm_per_rad),
+                            ('theta_rad', theta_rad), ('theta_rate_rad_s', theta_rate_rad_s)):
+            if not math.isfinite(value):
+                raise ValueError(f'allocator input {name} = {value!r}: must be finite')
+        g, lim, ma, mb = self.geometry, self.limits, self.model_a, self.model_b
+        r = g.pulley_radius_m
+        input_clipped = False
+        dtheta = theta_rad - g.theta0_rad
+        if abs(dtheta) > lim.angle_max_rad:
+            dtheta = math.copysign(lim.angle_max_rad, dtheta)
+            input_clipped = True
+        rate = r * theta_rate_rad_s
+        if abs(rate) > lim.rate_max_mps:
+            rate = math.copysign(lim.rate_max_mps, rate)
+            input_clipped = True
+        la, lb = g.length_a_m - r * dtheta, g.length_b_m + r * dtheta
+        # Length terms of both muscles, eq. (9)-(18); L_a' = -r theta', L_b' = +r theta'.
+        ba, bb = ma.beta(la), mb.beta(lb)
+        va, vb = ma.volume(la), mb.volume(lb)
+        if not (ba > 0.0 and bb > 0.0 and va > 0.0 and vb > 0.0):
+            return self._safe
+        ga, gb = ma.gamma(la, -rate), mb.gamma(lb, rate)
+        ua, ub = ba * ma.dvolume(la) / va, bb * mb.dvolume(lb) / vb          # eq. (17)
+        wa, wb = (ma.phi(la) - ua) / ba, (mb.phi(lb) - ub) / bb              # eq. (18)
+        psi = ma.psi(la) + mb.psi(lb)
+        zeta = ma.zeta_pa
+        # Each muscle's force interval: F >= F_min and 0 <= (F + gamma)/beta <= P_max.
+        pmax = lim.pressure_max_pa
+        lo_a, hi_a = max(lim.force_min_n, -ga), pmax * ba - ga
+        lo_b, hi_b = max(lim.force_min_n, -gb), pmax * bb - gb
+        if hi_a < lo_a or hi_b < lo_b:
+            input_clipped = True
+            hi_a, hi_b = max(hi_a, lo_a), max(hi_b, lo_b)
+        # Torque first: T/r must lie in [lo_a - hi_b, hi_a - lo_b].
+        t_ref = torque_nm
+        torque_clipped = False
+        if abs(t_ref) > lim.torque_max_nm:
+            t_ref = math.copysign(lim.torque_max_nm, t_ref)
+            torque_clipped = True
+        d = t_ref / r
+        if d > hi_a - lo_b:
+            d, torque_clipped = hi_a - lo_b, True
+        elif d < lo_a - hi_b:
+            d, torque_clipped = lo_a - hi_b, True
+        fa_lo, fa_hi = max(lo_a, lo_b + d), min(hi_a, hi_b + d)
+        if fa_hi < fa_lo:  # only by rounding after the torque clip
+            fa_hi = fa_lo
+        # K(F_a) = k0 + slope*F_a, eq. (16) with eq. (20).
+        r2 = r * r
+        slope = r2 * (wa + wb)
+        k0 = r2 * (zeta * (ua + ub) - psi + wa * ga + wb * (gb - d))
+        k_ref = stiffness_nm_per_rad
+        stiffness_clipped = False
+        if k_ref < lim.stiffness_min_nm_per_rad:
+            k_ref, stiffness_clipped = lim.stiffness_min_nm_per_rad, True
+        elif k_ref > lim.stiffness_max_nm_per_rad:
+            k_ref, stiffness_clipped = lim.stiffness_max_nm_per_rad, True
+        k_at_lo, k_at_hi = k0 + slope * fa_lo, k0 + slope * fa_hi
+        degenerate = abs(wa + wb) < lim.degenerate_w
+        if degenerate:
+            fa = fa_lo
+        else:
+            fa = (k_ref - k0) / slope                                         # eq. (19)
+            if fa < fa_lo:
+                fa, stiffness_clipped = fa_lo, True
+            elif fa > fa_hi:
+                fa, stiffness_clipped = fa_hi, True
+        fb = fa - d                                                           # eq. (20)
+        pa = min(max((fa + ga) / ba, 0.0), pmax)
+        pb = min(max((fb + gb) / bb, 0.0), pmax)
+        return Allocation(fa, fb, pa, pb, r * d, k0 + slope * fa, min(k_at_lo, k_at_hi),
+                          max(k_at_lo, k_at_hi), torque_clipped, stiffness_clipped, degenerate,
+                          input_clipped)
+
+    def stiffness_interval(self, torque_nm: float, theta_rad: float,
+                           theta_rate_rad_s: float = 0.0) -> tuple[float, float]:
+        """Feasible stiffness interval (N m/rad) for a torque at a joint angle."""
+        a = self.step(torque_nm, 0.5 * (self.limits.stiffness_min_nm_per_rad
+                                        + self.limits.stiffness_max_nm_per_rad),
+                      theta_rad, theta_rate_rad_s)
+        return a.stiffness_min_nm_per_rad, a.stiffness_max_nm_per_rad
+
+    def stiffness_estimate(self, pressure_a_pa: float, pressure_b_pa: float,
+                           theta_rad: float) -> float:
+        """Eq. (6) from measured pressures (Pa) and the angle (rad), N m/rad."""
+        return stiffness_estimate(self.geometry, self.model_a, self.model_b, pressure_a_pa,
+                                  pressure_b_pa, theta_rad)
+
+
+def stiffness_estimate(geometry: Geometry, model_a: MuscleModel, model_b: MuscleModel,
+                       pressure_a_pa: float, pressure_b_pa: float, theta_rad: float) -> float:
+    """Joint stiffness of eq. (6) with dF/dL of eq. (10) at measured pressures, N m/rad.
+
+    This is what the paper plots as "estimated stiffness".
+    """
+    la, lb = geometry.lengths(theta_rad)
+    return geometry.stiffness(model_a.dforce_dlength(pressure_a_pa, la),
+                              model_b.dforce_dlength(pressure_b_pa, lb))

@@ -1,0 +1,193 @@
+"""The closed loop on the twin without ROS: allocator, two force controllers, twin.
+
+Per control period (the same order as the node suite in lockstep mode):
+
+1. the twin's sensors are read (angle, load cells, pressures);
+2. the joint velocity is estimated by a filtered differentiator of the angle;
+3. the allocator turns the torque and stiffness references into force references at the
+   measured angle (eq. 16-20);
+4. each force controller computes its pressure command (eq. 28, or a baseline);
+5. the stiffness estimate of eq. (6) is computed from the measured pressures;
+6. the twin applies the commands for one period.
+
+The controller and allocator objects are the very ones the ROS nodes wrap.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from .allocator import Allocator
+from .controllers import ForceController
+from .filters import Differentiator
+from .metrics import bandwidth_analysis, scenario_metrics
+from .params import Settings
+from .scenarios import Scenario
+from .twin import Twin
+
+__all__ = ['ClosedLoop', 'Result', 'run_scenario', 'gravity_torque', 'HAND_STIFFNESS_NM_PER_RAD']
+
+#: The experimenter's hand in the gravity test: a stiff PD pull toward the commanded posture.
+HAND_STIFFNESS_NM_PER_RAD = 150.0
+HAND_DAMPING_NMS_PER_RAD = 15.0
+
+LOG_KEYS = ('time_s', 'torque_ref_nm', 'torque_nm', 'stiffness_ref_nm_per_rad',
+            'stiffness_est_nm_per_rad', 'stiffness_true_nm_per_rad', 'force_ref_a_n',
+            'force_a_n', 'force_ref_b_n', 'force_b_n', 'pressure_a_pa', 'pressure_b_pa',
+            'pressure_cmd_a_pa', 'pressure_cmd_b_pa', 'theta_rad', 'torque_true_nm',
+            'external_torque_nm', 'saturated')
+
+
+def gravity_torque(settings: Settings, theta_rad: float) -> float:
+    """Torque (N m) that holds the link and tip mass at ``theta_rad`` against gravity."""
+    s = settings.section('twin')
+    moment = s['link_mass_kg'] * s['link_length_m'] / 2.0 + s['tip_mass_kg'] * s['link_length_m']
+    return moment * s['gravity_mps2'] * math.cos(theta_rad - s['horizontal_angle_rad'])
+
+
+class ClosedLoop:
+    """One joint's control loop around a twin.
+
+    Parameters
+    ----------
+    settings : Settings
+        All parameters (controller, model, limits, twin).
+    """
+
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self.twin = Twin.from_settings(settings)
+        self.allocator = Allocator.from_settings(settings)
+        self.controller_a = ForceController.from_settings(settings, 'a')
+        self.controller_b = ForceController.from_settings(settings, 'b')
+        self.dt_s = 1.0 / settings['controller.rate_hz']
+        self.velocity = Differentiator(settings['controller.rate_filter_s'], self.dt_s)
+        self.geometry = self.allocator.geometry
+
+    def step(self, torque_ref_nm: float, stiffness_ref_nm_per_rad: float) -> tuple:
+        """One period; returns (measurement, allocation, output a, output b, stiffness est.)."""
+        m = self.twin.read()
+        theta_rate = self.velocity.step(m.theta_rad)
+        alloc = self.allocator.step(torque_ref_nm, stiffness_ref_nm_per_rad, m.theta_rad,
+                                    theta_rate)
+        la, lb = self.geometry.lengths(m.theta_rad)
+        ra, rb = self.geometry.rates(theta_rate)
+        out_a = self.controller_a.step(alloc.force_a_n, m.force_a_n, m.pressure_a_pa, la, ra)
+        out_b = self.controller_b.step(alloc.force_b_n, m.force_b_n, m.pressure_b_pa, lb, rb)
+        k_est = self.allocator.stiffness_estimate(m.pressure_a_pa, m.pressure_b_pa, m.theta_rad)
+        self.twin.step(out_a.pressure_cmd_pa, out_b.pressure_cmd_pa)
+        return m, alloc, out_a, out_b, k_est
+
+
+@dataclass
+class Result:
+    """Log (arrays by name, SI), metrics and the settings of one run."""
+
+    scenario: Scenario
+    settings: Settings
+    log: dict[str, np.ndarray]
+    metrics: dict[str, Any]
+
+
+def _initial_pressures(loop: ClosedLoop, torque_nm: float, stiffness: float) -> tuple[float, float]:
+    """Pressures that realise the first references, so a run starts from equilibrium."""
+    theta = loop.twin.theta_rad
+    a = loop.allocator.step(torque_nm, stiffness, theta, 0.0)
+    return a.pressure_a_pa, a.pressure_b_pa
+
+
+def run_scenario(scenario: Scenario, settings: Settings | None = None,
+                 progress: Callable[[float], None] | None = None) -> Result:
+    """Run a scenario on the twin and compute its metrics.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    settings : Settings, optional
+        Base settings; the scenario's overrides are applied on top.
+    progress : callable, optional
+        Called with the fraction done, now and then.
+    """
+    base = settings or Settings()
+    settings = base.replace(dict(scenario.overrides))
+    loop = ClosedLoop(settings)
+    dt = loop.dt_s
+    n = int(round(scenario.duration_s / dt))
+    t = np.arange(n) * dt
+    torque_ref, stiffness_ref = scenario.references(t)
+    gravity = scenario.torque_source == 'gravity'
+    if gravity:
+        torque_ref = torque_ref.copy()
+    pa0, pb0 = _initial_pressures(
+        loop, gravity_torque(settings, loop.twin.theta_rad) if gravity else float(torque_ref[0]),
+        float(stiffness_ref[0]))
+    loop.twin.reset(pa0, pb0)
+    hand = scenario.hand
+    rows = np.empty((n, len(LOG_KEYS)))
+    twin, geometry = loop.twin, loop.geometry
+    report_every = max(1, n // 50)
+    for k in range(n):
+        tk = k * dt
+        if hand:
+            twin.external_torque_nm = _hand_torque(hand, tk, twin.theta_rad,
+                                                   twin.theta_rate_rad_s)
+        tr = torque_ref[k]
+        if gravity:
+            tr = torque_ref[k] = gravity_torque(settings, twin.read_angle())
+        m, alloc, oa, ob, k_est = loop.step(tr, stiffness_ref[k])
+        truth = twin.truth()
+        rows[k] = (m.time_s, tr, geometry.torque(m.force_a_n, m.force_b_n), stiffness_ref[k],
+                   k_est, truth.stiffness_nm_per_rad, alloc.force_a_n, m.force_a_n,
+                   alloc.force_b_n, m.force_b_n, m.pressure_a_pa, m.pressure_b_pa,
+                   oa.pressure_cmd_pa, ob.pressure_cmd_pa, m.theta_rad, truth.torque_nm,
+                   twin.external_torque_nm, float(alloc.saturated or oa.saturated or ob.saturated))
+        if progress is not None and k % report_every == 0:
+            progress(k / n)
+    log = {key: rows[:, i] for i, key in enumerate(LOG_KEYS)}
+    log['saturated'] = log['saturated'] > 0.5
+    metrics = scenario_metrics(log, scenario.settle_s, dt)
+    if scenario.bandwidth:
+        bw = scenario.bandwidth
+        metrics['bandwidth'] = bandwidth_analysis(log['time_s'], log['torque_ref_nm'],
+                                                  log['torque_nm'], bw['frequencies_hz'],
+                                                  bw['dwell_s'], bw['discard_s'])
+        metrics['torque_minus3db_hz'] = metrics['bandwidth']['minus3db_hz']
+    if scenario.hand:
+        metrics.update(posture_drift(log, scenario))
+    metrics['controller'] = settings['controller.type']
+    metrics['rate_hz'] = settings['controller.rate_hz']
+    if progress is not None:
+        progress(1.0)
+    return Result(scenario, settings, log, metrics)
+
+
+def _hand_torque(hand, t: float, theta: float, theta_rate: float) -> float:
+    for p in hand:
+        if p.start_s <= t < p.end_s:
+            x = (t - p.start_s) / (p.end_s - p.start_s)
+            target = p.from_rad + x * (p.to_rad - p.from_rad)
+            rate = (p.to_rad - p.from_rad) / (p.end_s - p.start_s)
+            return (HAND_STIFFNESS_NM_PER_RAD * (target - theta)
+                    + HAND_DAMPING_NMS_PER_RAD * (rate - theta_rate))
+    return 0.0
+
+
+def posture_drift(log: dict[str, np.ndarray], scenario: Scenario,
+                  release_s: float = 0.5) -> dict[str, Any]:
+    """Largest angle change (rad) in each hold window, measured from ``release_s`` after the
+    hand lets go (the hand's release transient is not drift)."""
+    t, theta = log['time_s'], log['theta_rad']
+    holds = []
+    for a, b in scenario.hold_windows():
+        sel = (t >= a + release_s) & (t < b)
+        if sel.sum() < 2:
+            continue
+        seg = theta[sel]
+        holds.append({'start_s': a, 'end_s': b, 'angle_rad': float(seg[0]),
+                      'drift_rad': float(np.max(np.abs(seg - seg[0])))})
+    return {'posture_holds': holds,
+            'posture_drift_rad': max((h['drift_rad'] for h in holds), default=None)}

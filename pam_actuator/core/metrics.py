@@ -1,0 +1,133 @@
+"""Tracking metrics of DESIGN.md: RMSE, NRMSE, lag, stability; bandwidth analysis.
+
+* RMSE is in the signal's unit.
+* NRMSE = RMSE / (half the reference's peak-to-peak range); ``None`` for a constant reference.
+* Lag = the shift of the measurement (ms, positive = measurement behind) that maximises its
+  cross-correlation with the reference; ``None`` for a constant reference.
+All over the samples after the scenario's settling time.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+__all__ = ['tracking', 'lag_ms', 'sine_response', 'bandwidth_analysis', 'scenario_metrics']
+
+
+def lag_ms(reference: np.ndarray, measured: np.ndarray, dt_s: float,
+           max_lag_s: float = 0.25) -> float | None:
+    """Shift (ms) that best aligns ``measured`` with ``reference`` by cross-correlation."""
+    ref = np.asarray(reference, float) - np.mean(reference)
+    mea = np.asarray(measured, float) - np.mean(measured)
+    if np.ptp(ref) == 0.0 or ref.size < 3:
+        return None
+    n = ref.size
+    max_k = int(min(max_lag_s / dt_s, n // 2))
+    corr = np.correlate(mea, ref, mode='full')[n - 1 - max_k:n + max_k]
+    k = int(np.argmax(corr)) - max_k
+    # parabolic refinement around the peak for sub-sample resolution
+    frac = 0.0
+    if 0 < k + max_k < corr.size - 1:
+        y0, y1, y2 = corr[k + max_k - 1:k + max_k + 2]
+        denom = y0 - 2 * y1 + y2
+        if denom != 0.0:
+            frac = 0.5 * (y0 - y2) / denom
+    return float((k + frac) * dt_s * 1000.0)
+
+
+def tracking(reference: np.ndarray, measured: np.ndarray, dt_s: float) -> dict[str, Any]:
+    """rmse, nrmse and lag_ms of ``measured`` against ``reference``."""
+    ref = np.asarray(reference, float)
+    mea = np.asarray(measured, float)
+    if ref.size == 0 or not (np.all(np.isfinite(ref)) and np.all(np.isfinite(mea))):
+        return {'rmse': None, 'nrmse': None, 'lag_ms': None}
+    rmse = float(np.sqrt(np.mean((mea - ref) ** 2)))
+    half_range = 0.5 * float(np.ptp(ref))
+    return {'rmse': rmse, 'nrmse': rmse / half_range if half_range > 1e-12 else None,
+            'lag_ms': lag_ms(ref, mea, dt_s)}
+
+
+def sine_response(t: np.ndarray, reference: np.ndarray, measured: np.ndarray,
+                  frequency_hz: float) -> tuple[float, float]:
+    """Gain and phase (deg) of ``measured`` relative to ``reference`` at one frequency.
+
+    Least-squares fit of ``a sin + b cos + c`` to each signal.
+    """
+    w = 2.0 * np.pi * frequency_hz
+    x = np.column_stack([np.sin(w * t), np.cos(w * t), np.ones_like(t)])
+    cr, *_ = np.linalg.lstsq(x, reference, rcond=None)
+    cm, *_ = np.linalg.lstsq(x, measured, rcond=None)
+    zr, zm = complex(cr[0], cr[1]), complex(cm[0], cm[1])
+    h = zm / zr
+    return abs(h), math.degrees(math.atan2(h.imag, h.real))
+
+
+def bandwidth_analysis(t: np.ndarray, reference: np.ndarray, measured: np.ndarray,
+                       frequencies_hz: Sequence[float], dwell_s: float,
+                       discard_s: float) -> dict[str, Any]:
+    """Gain (dB) and phase (deg) per dwell of a stepped sine, and the -3 dB frequency.
+
+    The -3 dB frequency is interpolated (log frequency) at the first crossing of -3 dB;
+    ``None`` if the gain never falls below -3 dB within the sweep.
+    """
+    rows = []
+    for i, f in enumerate(frequencies_hz):
+        sel = (t >= i * dwell_s + discard_s) & (t < (i + 1) * dwell_s)
+        gain, phase = sine_response(t[sel], reference[sel], measured[sel], f)
+        rows.append({'frequency_hz': float(f), 'gain_db': 20 * math.log10(max(gain, 1e-12)),
+                     'phase_deg': phase})
+    f3 = None
+    for prev, row in zip(rows, rows[1:]):
+        if prev['gain_db'] >= -3.0 > row['gain_db']:
+            x0, x1 = math.log(prev['frequency_hz']), math.log(row['frequency_hz'])
+            y0, y1 = prev['gain_db'], row['gain_db']
+            f3 = math.exp(x0 + (-3.0 - y0) * (x1 - x0) / (y1 - y0))
+            break
+    if rows and rows[0]['gain_db'] < -3.0:
+        f3 = rows[0]['frequency_hz']
+    return {'response': rows, 'minus3db_hz': f3}
+
+
+def scenario_metrics(log: dict[str, np.ndarray], settle_s: float, dt_s: float) -> dict[str, Any]:
+    """The DESIGN.md metrics of one run from its log (see `pam_actuator.core.experiment`)."""
+    t = log['time_s']
+    sel = t >= settle_s
+    tq = tracking(log['torque_ref_nm'][sel], log['torque_nm'][sel], dt_s)
+    st = tracking(log['stiffness_ref_nm_per_rad'][sel], log['stiffness_est_nm_per_rad'][sel], dt_s)
+    fa = tracking(log['force_ref_a_n'][sel], log['force_a_n'][sel], dt_s)
+    out = {
+        'torque_rmse': tq['rmse'], 'torque_nrmse': tq['nrmse'], 'torque_lag_ms': tq['lag_ms'],
+        'stiffness_rmse': st['rmse'], 'stiffness_nrmse': st['nrmse'],
+        'stiffness_lag_ms': st['lag_ms'],
+        'force_a_rmse': fa['rmse'], 'force_a_nrmse': fa['nrmse'],
+        'stable': is_stable(log, sel),
+    }
+    if 'stiffness_true_nm_per_rad' in log:
+        true = tracking(log['stiffness_ref_nm_per_rad'][sel],
+                        log['stiffness_true_nm_per_rad'][sel], dt_s)
+        out['stiffness_true_rmse'] = true['rmse']
+        out['stiffness_true_nrmse'] = true['nrmse']
+    if 'saturated' in log:
+        out['saturation_fraction'] = float(np.mean(log['saturated'][sel])) if sel.any() else 0.0
+    return out
+
+
+def is_stable(log: dict[str, np.ndarray], sel: np.ndarray) -> bool:
+    """True if every logged signal is finite and the torque error does not grow.
+
+    Growth test: the RMS torque error over the last quarter of the settled run is at most twice
+    that over the first quarter plus 1 N m (noise floor), and never above 50 N m.
+    """
+    for key, values in log.items():
+        if np.asarray(values).dtype.kind == 'f' and not np.all(np.isfinite(values)):
+            return False
+    err = (log['torque_nm'] - log['torque_ref_nm'])[sel]
+    if err.size < 8:
+        return True
+    q = err.size // 4
+    first = float(np.sqrt(np.mean(err[:q] ** 2)))
+    last = float(np.sqrt(np.mean(err[-q:] ** 2)))
+    return last <= 2.0 * first + 1.0 and last < 50.0

@@ -1,0 +1,321 @@
+"""PAM force model, eq. (1)-(2), its length derivatives, eq. (9)-(15), and the volume polynomial.
+
+The force of one pneumatic artificial muscle is
+
+    F(P, L, L') = P*beta(L) - gamma(L, L'),                       eq. (1)-(2)
+    beta(L)     = mu0 + mu1*L + mu2*L**2
+    gamma(L,L') = elastic(L) + friction(L')
+    elastic(L)  = eta0 + eta1*L + eta2*L**2 + eta3*L**3 + eta4*L**4 + eta5*L**(2/3)
+    friction(L')= sgn(L')*(lam0 + lam1*L' + lam2*L'**2 + lam3*exp(-|L'|/lam4))
+
+with P the gauge pressure in Pa, L the muscle length in m and L' its rate in m/s.
+
+``sgn`` is replaced by ``tanh(L'/v_s)`` when a smoothing velocity ``v_s > 0`` is given: the
+controller needs the time derivative of gamma (eq. 28), which the discontinuous sign does not
+have.  ``v_s = 0`` keeps the exact sign of eq. (1).
+
+Scalar methods use plain floats and :mod:`math` (the control loop calls them every period);
+:func:`regressor` and :meth:`MuscleModel.force_array` are the vectorised forms used by
+identification and plots.  The model is linear in 13 of its 14 constants once ``lam4`` is fixed:
+``F = regressor(P, L, L', lam4) @ linear_coefficients``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Iterator
+
+import numpy as np
+
+__all__ = [
+    'ZETA_DRY_AIR_PA',
+    'MuscleParams',
+    'MuscleModel',
+    'LengthTerms',
+    'regressor',
+    'COEFFICIENT_NAMES',
+    'LINEAR_COEFFICIENT_NAMES',
+]
+
+#: zeta = rho * R_sp * T of the appendix (eq. 35-36) for dry air at 5 degC, Pa.
+#: rho = 1.269 kg/m^3, R_sp = 287.058 J/(kg K), T = 278.15 K.  The paper prints R_sp = 278.058,
+#: which would give 98 147 Pa; the physical constant is used here.
+ZETA_DRY_AIR_PA = 1.269 * 287.058 * 278.15
+
+#: The 14 constants of eq. (1), in the order of the paper.
+COEFFICIENT_NAMES = (
+    'mu0', 'mu1', 'mu2',
+    'eta0', 'eta1', 'eta2', 'eta3', 'eta4', 'eta5',
+    'lambda0', 'lambda1', 'lambda2', 'lambda3', 'lambda4',
+)
+#: The 13 constants in which eq. (1) is linear once lambda4 is fixed (columns of `regressor`).
+LINEAR_COEFFICIENT_NAMES = COEFFICIENT_NAMES[:13]
+#: Volume polynomial V(L) = v0 + v1*L + v2*L**2 + v3*L**3, m^3.
+VOLUME_NAMES = ('v0', 'v1', 'v2', 'v3')
+
+
+@dataclass(frozen=True)
+class MuscleParams:
+    """Constants of one muscle: the 14 of eq. (1) and the cubic volume polynomial.
+
+    Parameters
+    ----------
+    mu0, mu1, mu2 : float
+        beta(L) = mu0 + mu1*L + mu2*L**2, in m^2, m, 1 (force per pascal).
+    eta0 .. eta5 : float
+        Elastic polynomial, N/m^j (eta5 in N/m^(2/3)).
+    lambda0 .. lambda3 : float
+        Friction, N/(m/s)^k (lambda3 in N).  With the sign convention of eq. (1), a friction that
+        opposes motion has lambda0, lambda2, lambda3 < 0.
+    lambda4 : float > 0
+        Stribeck velocity, m/s.
+    v0 .. v3 : float
+        V(L) = v0 + v1*L + v2*L**2 + v3*L**3, m^3, used by eq. (15) through V and dV/dL.
+    """
+
+    mu0: float
+    mu1: float
+    mu2: float
+    eta0: float
+    eta1: float
+    eta2: float
+    eta3: float
+    eta4: float
+    eta5: float
+    lambda0: float
+    lambda1: float
+    lambda2: float
+    lambda3: float
+    lambda4: float
+    v0: float = 0.0
+    v1: float = 0.0
+    v2: float = 0.0
+    v3: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f'muscle coefficient {f.name} = {value!r}: must be a finite number')
+        if not self.lambda4 > 0.0:
+            raise ValueError(f'muscle coefficient lambda4 = {self.lambda4!r}: must be > 0 (m/s)')
+
+    @classmethod
+    def from_mapping(cls, values: dict[str, float]) -> 'MuscleParams':
+        """Build from a mapping with the keys of :data:`COEFFICIENT_NAMES` and ``v0..v3``."""
+        names = [f.name for f in fields(cls)]
+        unknown = sorted(set(values) - set(names))
+        if unknown:
+            raise ValueError(f'unknown muscle coefficient(s) {unknown}; allowed: {names}')
+        missing = [n for n in COEFFICIENT_NAMES if n not in values]
+        if missing:
+            raise ValueError(f'missing muscle coefficient(s) {missing}')
+        return cls(**{k: float(v) for k, v in values.items()})
+
+    def as_dict(self) -> dict[str, float]:
+        """All constants by name (the keys used in parameter files)."""
+        return {f.name: float(getattr(self, f.name)) for f in fields(self)}
+
+    def linear_coefficients(self) -> np.ndarray:
+        """The 13 constants in which eq. (1) is linear, in the column order of `regressor`."""
+        return np.array([getattr(self, n) for n in LINEAR_COEFFICIENT_NAMES])
+
+    def scaled(self, beta: float = 1.0, elastic: float = 1.0, friction: float = 1.0,
+               stribeck: float = 1.0, volume: float = 1.0) -> 'MuscleParams':
+        """Copy with each term group scaled by a factor (used to draw a twin's truth).
+
+        Scaling a whole group keeps the shape of each polynomial: a relative error of x in a group
+        is a relative error of x in that term of the force, whatever the cancellations between
+        the group's monomials.
+        """
+        d = self.as_dict()
+        for n in ('mu0', 'mu1', 'mu2'):
+            d[n] *= beta
+        for n in ('eta0', 'eta1', 'eta2', 'eta3', 'eta4', 'eta5'):
+            d[n] *= elastic
+        for n in ('lambda0', 'lambda1', 'lambda2', 'lambda3'):
+            d[n] *= friction
+        d['lambda4'] *= stribeck
+        for n in VOLUME_NAMES:
+            d[n] *= volume
+        return MuscleParams(**d)
+
+    def __iter__(self) -> Iterator[float]:
+        return iter(self.as_dict().values())
+
+
+@dataclass(frozen=True)
+class LengthTerms:
+    """Length-dependent terms of one muscle at one length (all SI).
+
+    beta : m^2, phi = d(beta)/dL : m, elastic : N, psi = d(elastic)/dL : N/m,
+    volume : m^3, dvolume = dV/dL : m^2.
+    """
+
+    beta: float
+    phi: float
+    elastic: float
+    psi: float
+    volume: float
+    dvolume: float
+
+
+@dataclass(frozen=True)
+class MuscleModel:
+    """Evaluate eq. (1)-(2), (9)-(15) for one muscle.
+
+    Parameters
+    ----------
+    params : MuscleParams
+        The muscle's constants.
+    smoothing_velocity_mps : float >= 0
+        v_s of ``sgn(L') ~ tanh(L'/v_s)``; 0 keeps the exact sign.
+    zeta_pa : float > 0
+        zeta of eq. (15)/(36), in the pressure unit of P (Pa).
+    """
+
+    params: MuscleParams
+    smoothing_velocity_mps: float = 0.005
+    zeta_pa: float = ZETA_DRY_AIR_PA
+    _c: tuple = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.smoothing_velocity_mps) and self.smoothing_velocity_mps >= 0.0):
+            raise ValueError(f'smoothing_velocity_mps = {self.smoothing_velocity_mps!r}: must be >= 0')
+        if not (math.isfinite(self.zeta_pa) and self.zeta_pa > 0.0):
+            raise ValueError(f'zeta_pa = {self.zeta_pa!r}: must be > 0 (Pa)')
+        p = self.params
+        # Precomputed coefficients for Horner evaluation in the hot path.
+        object.__setattr__(self, '_c', (
+            p.mu0, p.mu1, p.mu2,
+            p.eta0, p.eta1, p.eta2, p.eta3, p.eta4, p.eta5,
+            p.lambda0, p.lambda1, p.lambda2, p.lambda3, 1.0 / p.lambda4,
+            p.v0, p.v1, p.v2, p.v3,
+        ))
+
+    # -- length terms -----------------------------------------------------------------------
+    def beta(self, length_m: float) -> float:
+        """beta(L) of eq. (2), m^2."""
+        c = self._c
+        return c[0] + length_m * (c[1] + length_m * c[2])
+
+    def phi(self, length_m: float) -> float:
+        """Phi = d(beta)/dL of eq. (10), m."""
+        c = self._c
+        return c[1] + 2.0 * c[2] * length_m
+
+    def elastic(self, length_m: float) -> float:
+        """Elastic part of gamma, eq. (1), N."""
+        c = self._c
+        x = length_m
+        return c[3] + x * (c[4] + x * (c[5] + x * (c[6] + x * c[7]))) + c[8] * x ** (2.0 / 3.0)
+
+    def psi(self, length_m: float) -> float:
+        """Psi = d(elastic)/dL of eq. (10), N/m."""
+        c = self._c
+        x = length_m
+        return (c[4] + x * (2.0 * c[5] + x * (3.0 * c[6] + x * 4.0 * c[7]))
+                + (2.0 / 3.0) * c[8] * x ** (-1.0 / 3.0))
+
+    def volume(self, length_m: float) -> float:
+        """V(L), m^3."""
+        c = self._c
+        x = length_m
+        return c[14] + x * (c[15] + x * (c[16] + x * c[17]))
+
+    def dvolume(self, length_m: float) -> float:
+        """dV/dL, m^2."""
+        c = self._c
+        x = length_m
+        return c[15] + x * (2.0 * c[16] + x * 3.0 * c[17])
+
+    def length_terms(self, length_m: float) -> LengthTerms:
+        """All length-dependent terms at once (one pass for the allocator and controllers)."""
+        return LengthTerms(self.beta(length_m), self.phi(length_m), self.elastic(length_m),
+                           self.psi(length_m), self.volume(length_m), self.dvolume(length_m))
+
+    # -- friction ---------------------------------------------------------------------------
+    def _sign(self, rate: float) -> tuple[float, float]:
+        """(s, ds/dL') of the (smoothed) sign."""
+        vs = self.smoothing_velocity_mps
+        if vs > 0.0:
+            t = math.tanh(rate / vs)
+            return t, (1.0 - t * t) / vs
+        return (1.0 if rate > 0.0 else -1.0 if rate < 0.0 else 0.0), 0.0
+
+    def friction(self, rate_mps: float) -> float:
+        """Friction part of gamma, eq. (1), N."""
+        c = self._c
+        s, _ = self._sign(rate_mps)
+        v = rate_mps
+        return s * (c[9] + v * (c[10] + v * c[11]) + c[12] * math.exp(-abs(v) * c[13]))
+
+    def dfriction(self, rate_mps: float) -> float:
+        """d(friction)/dL', N/(m/s)."""
+        c = self._c
+        s, ds = self._sign(rate_mps)
+        v = rate_mps
+        e = c[12] * math.exp(-abs(v) * c[13])
+        inner = c[9] + v * (c[10] + v * c[11]) + e
+        sv = 1.0 if v > 0.0 else -1.0 if v < 0.0 else 0.0
+        return ds * inner + s * (c[10] + 2.0 * c[11] * v - sv * c[13] * e)
+
+    # -- force ------------------------------------------------------------------------------
+    def gamma(self, length_m: float, rate_mps: float) -> float:
+        """gamma(L, L') = elastic + friction, N."""
+        return self.elastic(length_m) + self.friction(rate_mps)
+
+    def force(self, pressure_pa: float, length_m: float, rate_mps: float) -> float:
+        """Muscle force F = P*beta - gamma, eq. (2), N."""
+        return pressure_pa * self.beta(length_m) - self.gamma(length_m, rate_mps)
+
+    def pressure(self, force_n: float, length_m: float, rate_mps: float) -> float:
+        """Inverse of eq. (2): P = (F + gamma)/beta, Pa (unclamped; beta must be > 0)."""
+        return (force_n + self.gamma(length_m, rate_mps)) / self.beta(length_m)
+
+    def dpressure_dlength(self, pressure_pa: float, length_m: float) -> float:
+        """dP/dL of eq. (15)/(36): (zeta - P)/V * dV/dL, Pa/m."""
+        return (self.zeta_pa - pressure_pa) / self.volume(length_m) * self.dvolume(length_m)
+
+    def dforce_dlength(self, pressure_pa: float, length_m: float) -> float:
+        """dF/dL = P*Phi + (dP/dL)*beta - Psi, eq. (9)-(10), N/m."""
+        x = length_m
+        return (pressure_pa * self.phi(x) + self.dpressure_dlength(pressure_pa, x) * self.beta(x)
+                - self.psi(x))
+
+    def gamma_rate(self, length_m: float, rate_mps: float, accel_mps2: float) -> float:
+        """d(gamma)/dt = Psi*L' + d(friction)/dL' * L'', N/s (needed by eq. 28)."""
+        return self.psi(length_m) * rate_mps + self.dfriction(rate_mps) * accel_mps2
+
+    # -- arrays -----------------------------------------------------------------------------
+    def force_array(self, pressure_pa, length_m, rate_mps) -> np.ndarray:
+        """Vectorised eq. (1) over arrays (identification, plots), N."""
+        x = regressor(pressure_pa, length_m, rate_mps, self.params.lambda4,
+                      self.smoothing_velocity_mps)
+        return x @ self.params.linear_coefficients()
+
+
+def regressor(pressure_pa, length_m, rate_mps, lambda4_mps: float,
+              smoothing_velocity_mps: float = 0.0) -> np.ndarray:
+    """Regressor of eq. (1) in its 13 linear constants, for fixed lambda4.
+
+    Returns X of shape (N, 13) such that ``F = X @ [mu0..mu2, eta0..eta5, lambda0..lambda3]``.
+
+    Parameters
+    ----------
+    pressure_pa, length_m, rate_mps : array_like
+        Samples of P (Pa), L (m), L' (m/s), broadcast together.
+    lambda4_mps : float > 0
+        Stribeck velocity, m/s.
+    smoothing_velocity_mps : float >= 0
+        v_s of the smoothed sign (0: exact sign).
+    """
+    p, x, v = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in
+                                    (pressure_pa, length_m, rate_mps)))
+    p, x, v = p.ravel(), x.ravel(), v.ravel()
+    s = np.tanh(v / smoothing_velocity_mps) if smoothing_velocity_mps > 0 else np.sign(v)
+    cols = [p, p * x, p * x * x,
+            -np.ones_like(x), -x, -x ** 2, -x ** 3, -x ** 4, -np.cbrt(x) ** 2,
+            -s, -s * v, -s * v * v, -s * np.exp(-np.abs(v) / lambda4_mps)]
+    return np.stack(cols, axis=1)

@@ -1,0 +1,417 @@
+"""The one parameter spec of pam_actuator: names, defaults, units, ranges, docs.
+
+Every tunable number lives here once.  The spec feeds
+
+* :class:`Settings`, the validated flat mapping from which the core's dataclasses are built,
+* the ``ParameterDescriptor`` of every ROS node (description, range, read-only),
+* the YAML files in ``config/`` (tests check them against it) and the README's table.
+
+Parameter names are dotted (``controller.kp``), which is how ROS 2 flattens nested YAML, so the
+same file works with ``--ros-args --params-file`` and with the offline tools.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+from .mas40 import mas40_params
+from .model import COEFFICIENT_NAMES, VOLUME_NAMES, ZETA_DRY_AIR_PA
+
+__all__ = ['ParamSpec', 'ParameterError', 'SPEC', 'Settings', 'load_parameter_file',
+           'parse_override', 'muscle_keys']
+
+INF = math.inf
+
+
+class ParameterError(ValueError):
+    """A parameter has an unknown name, a wrong type or a value outside its range."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: name, default, unit, allowed range and description.
+
+    ``lo``/``hi`` are inclusive unless ``lo_open``/``hi_open``; ``choices`` restricts strings.
+    ``read_only`` parameters cannot change while a node runs (model coefficients, identity, rates).
+    """
+
+    name: str
+    default: Any
+    unit: str
+    description: str
+    lo: float = -INF
+    hi: float = INF
+    lo_open: bool = False
+    hi_open: bool = False
+    read_only: bool = False
+    choices: tuple[str, ...] = ()
+
+    @property
+    def kind(self) -> type:
+        """Python type of the value: bool, int, float or str."""
+        return type(self.default)
+
+    def allowed(self) -> str:
+        """The allowed values, as a human reads them."""
+        if self.kind is bool:
+            return 'true or false'
+        if self.kind is str:
+            return 'one of ' + ', '.join(repr(c) for c in self.choices) if self.choices else 'a string'
+        left = '(' if self.lo_open else '['
+        right = ')' if self.hi_open else ']'
+        kind = 'an integer' if self.kind is int else 'a finite number'
+        return f'{kind} in {left}{_fmt(self.lo)}, {_fmt(self.hi)}{right}'
+
+    def validate(self, value: Any) -> Any:
+        """Return ``value`` converted to this parameter's type, or raise :class:`ParameterError`."""
+        kind = self.kind
+        if kind is bool:
+            if isinstance(value, bool):
+                return value
+            if isinstance(value, str) and value.lower() in ('true', 'false'):
+                return value.lower() == 'true'
+            raise self._error(value)
+        if kind is str:
+            if not isinstance(value, str) or (self.choices and value not in self.choices):
+                raise self._error(value)
+            return value
+        if isinstance(value, bool):
+            raise self._error(value)
+        try:
+            number = float(value) if kind is float else value
+            if kind is int:
+                if isinstance(value, float) and value.is_integer():
+                    number = int(value)
+                elif isinstance(value, str):
+                    number = int(value)
+                elif not isinstance(value, int):
+                    raise TypeError
+        except (TypeError, ValueError):
+            raise self._error(value) from None
+        if not math.isfinite(number):
+            raise self._error(value)
+        if (number < self.lo or number > self.hi or (self.lo_open and number == self.lo)
+                or (self.hi_open and number == self.hi)):
+            raise self._error(value)
+        return number
+
+    def _error(self, value: Any) -> ParameterError:
+        return ParameterError(f'{self.name} = {value!r}: must be {self.allowed()}')
+
+
+def _fmt(x: float) -> str:
+    if x == INF:
+        return 'inf'
+    if x == -INF:
+        return '-inf'
+    return f'{x:g}'
+
+
+def muscle_keys(prefix: str, side: str) -> list[str]:
+    """Parameter names of one muscle's constants, e.g. ``model.a.mu0``."""
+    return [f'{prefix}.{side}.{n}' for n in COEFFICIENT_NAMES + VOLUME_NAMES]
+
+
+_COEF_UNITS = {
+    'mu0': 'm^2', 'mu1': 'm', 'mu2': '1', 'eta0': 'N', 'eta1': 'N/m', 'eta2': 'N/m^2',
+    'eta3': 'N/m^3', 'eta4': 'N/m^4', 'eta5': 'N/m^(2/3)', 'lambda0': 'N', 'lambda1': 'N s/m',
+    'lambda2': 'N s^2/m^2', 'lambda3': 'N', 'lambda4': 'm/s', 'v0': 'm^3', 'v1': 'm^2',
+    'v2': 'm', 'v3': '1',
+}
+
+
+def _muscle_specs(prefix: str, side: str, who: str) -> list[ParamSpec]:
+    nominal = mas40_params().as_dict()
+    out = []
+    for name in COEFFICIENT_NAMES + VOLUME_NAMES:
+        lo, lo_open = (0.0, True) if name == 'lambda4' else (-INF, False)
+        what = 'volume polynomial V(L)' if name.startswith('v') else 'eq. (1) constant'
+        out.append(ParamSpec(f'{prefix}.{side}.{name}', nominal[name], _COEF_UNITS[name],
+                             f'{who} muscle {side}: {what} {name}', lo=lo, lo_open=lo_open,
+                             read_only=True))
+    return out
+
+
+def _build_spec() -> dict[str, ParamSpec]:
+    s: list[ParamSpec] = [
+        # -- geometry, eq. (3)-(6) ------------------------------------------------------------
+        ParamSpec('geometry.pulley_radius_m', 0.02, 'm', 'pulley radius r of eq. (3)-(6)',
+                  0.0, 0.5, lo_open=True, read_only=True),
+        ParamSpec('geometry.length_a_m', 0.27, 'm', 'L0a: length of muscle a at theta0',
+                  0.0, 2.0, lo_open=True, read_only=True),
+        ParamSpec('geometry.length_b_m', 0.27, 'm', 'L0b: length of muscle b at theta0',
+                  0.0, 2.0, lo_open=True, read_only=True),
+        ParamSpec('geometry.theta0_rad', 0.0, 'rad', 'theta0 of eq. (3)', -math.pi, math.pi,
+                  read_only=True),
+        # -- the controller's model ---------------------------------------------------------
+        ParamSpec('model.zeta_pa', ZETA_DRY_AIR_PA, 'Pa',
+                  'zeta = rho*R_sp*T of eq. (15)/(36), in the unit of P (gauge Pa)',
+                  0.0, 1e7, lo_open=True, read_only=True),
+        ParamSpec('model.friction_smoothing_mps', 0.005, 'm/s',
+                  'v_s of sgn(L\') ~ tanh(L\'/v_s) in the controller\'s model', 0.0, 1.0,
+                  lo_open=True, read_only=True),
+        *_muscle_specs('model', 'a', 'controller model,'),
+        *_muscle_specs('model', 'b', 'controller model,'),
+        # -- limits --------------------------------------------------------------------------
+        ParamSpec('limits.pressure_max_pa', 8.0e5, 'Pa',
+                  'highest pressure command (valve range or muscle rating, the lower)',
+                  0.0, 1.0e6, lo_open=True),
+        ParamSpec('limits.force_min_n', 20.0, 'N',
+                  'lowest force reference per muscle (keeps the cables taut)', 0.0, 2000.0),
+        ParamSpec('limits.torque_max_nm', 70.0, 'N m', 'largest |torque reference|',
+                  0.0, 500.0, lo_open=True),
+        ParamSpec('limits.stiffness_min_nm_per_rad', 0.0, 'N m/rad',
+                  'lowest stiffness reference accepted', 0.0, 1000.0),
+        ParamSpec('limits.stiffness_max_nm_per_rad', 200.0, 'N m/rad',
+                  'highest stiffness reference accepted', 0.0, 5000.0, lo_open=True),
+        ParamSpec('limits.degenerate_w', 1e-9, '1/m',
+                  '|W_a + W_b| below which eq. (19) is treated as singular', 0.0, 1.0,
+                  lo_open=True),
+        # -- force controller ----------------------------------------------------------------
+        ParamSpec('controller.type', 'passivity', '',
+                  'force controller: passivity (eq. 28 + C(s) of eq. 31) or a baseline',
+                  choices=('passivity', 'pid', 'pid_ff', 'leadlag')),
+        ParamSpec('controller.rate_hz', 1000.0, 'Hz', 'control rate', 10.0, 10000.0,
+                  read_only=True),
+        ParamSpec('controller.valve_time_constant_s', 0.04, 's',
+                  'epsilon of eq. (21) in the controller\'s valve model', 0.0, 1.0),
+        ParamSpec('controller.kp', 0.6, '1', 'K_P of C(s), eq. (31)', 0.0, 1000.0),
+        ParamSpec('controller.ti_s', 0.08, 's', 'T_I of C(s), eq. (31)', 0.0, 100.0,
+                  lo_open=True),
+        ParamSpec('controller.td_s', 0.004, 's', 'T_D of C(s), eq. (31); 0 <= T_D < T_I',
+                  0.0, 100.0),
+        ParamSpec('controller.xi', 5.0, '1', 'Xi of C(s), eq. (31): limits the integral action',
+                  1.0, 1e6),
+        ParamSpec('controller.alpha', 0.2, '1',
+                  'alpha of C(s), eq. (31): derivative low-pass; > 0 when T_D > 0', 0.0, 1.0,
+                  hi_open=True),
+        ParamSpec('controller.force_reference_filter_s', 0.002, 's',
+                  'time constant of the low-pass on dF_r/dt (0: plain difference)', 0.0, 1.0),
+        ParamSpec('controller.rate_filter_s', 0.005, 's',
+                  'time constant of the filtered differentiators of L\' and L\'\'', 0.0, 1.0),
+        ParamSpec('controller.accel_limit_mps2', 5.0, 'm/s^2',
+                  'bound on |L\'\'| used in d(gamma)/dt, against encoder noise', 0.0, 1000.0),
+        ParamSpec('controller.pid_kp', 0.5, '1', 'PID proportional gain (force to force)',
+                  0.0, 1000.0),
+        ParamSpec('controller.pid_ti_s', 0.03, 's', 'PID integral time', 0.0, 100.0,
+                  lo_open=True),
+        ParamSpec('controller.pid_td_s', 0.002, 's', 'PID derivative time', 0.0, 100.0),
+        ParamSpec('controller.pid_derivative_n', 10.0, '1',
+                  'PID derivative filter: T_D*s/(1 + T_D/N*s)', 1.0, 1000.0),
+        # -- the simulated twin --------------------------------------------------------------
+        ParamSpec('twin.seed', 1, '', 'seed of the twin\'s truth draw and sensor noise', 0,
+                  2 ** 31 - 1),
+        ParamSpec('twin.truth_spread', 0.03, '1',
+                  'relative spread of the twin\'s true muscle terms around twin.a/b', 0.0, 0.5),
+        ParamSpec('twin.substeps', 2, '', 'physics steps per control period', 1, 100),
+        ParamSpec('twin.valve_time_constant_s', 0.04, 's',
+                  'true valve lag epsilon, eq. (21)', 0.0, 1.0, lo_open=True),
+        ParamSpec('twin.valve_delay_s', 0.005, 's', 'valve transport delay', 0.0, 0.5),
+        ParamSpec('twin.valve_slew_pa_per_s', 4.0e6, 'Pa/s', 'valve pressure slew limit',
+                  0.0, 1e9, lo_open=True),
+        ParamSpec('twin.valve_pressure_max_pa', 8.0e5, 'Pa', 'valve output range (0-8 bar)',
+                  0.0, 1.0e6, lo_open=True),
+        ParamSpec('twin.supply_pressure_pa', 8.0e5, 'Pa',
+                  'supply pressure P_h; the valve cannot exceed it', 0.0, 1.0e6),
+        ParamSpec('twin.atmosphere_pa', 101325.0, 'Pa', 'ambient pressure (gas law)',
+                  0.0, 2e5, lo_open=True),
+        ParamSpec('twin.polytropic_index', 1.0, '1',
+                  'n of P_abs*V^n = const for the air in a muscle (1: isothermal)', 1.0, 1.4),
+        ParamSpec('twin.friction_smoothing_mps', 0.0005, 'm/s',
+                  'v_s regularising sgn(L\') in the twin\'s truth', 0.0, 1.0, lo_open=True),
+        ParamSpec('twin.link_locked', True, '', 'link locked (torque tests) or free'),
+        ParamSpec('twin.lock_angle_rad', 0.0, 'rad', 'joint angle of the locked link',
+                  -1.5, 1.5),
+        ParamSpec('twin.initial_angle_rad', 0.0, 'rad', 'initial joint angle of the free link',
+                  -1.5, 1.5),
+        ParamSpec('twin.link_mass_kg', 0.9, 'kg', 'link mass (uniform rod)', 0.0, 100.0),
+        ParamSpec('twin.link_length_m', 0.35, 'm', 'link length (pivot to tip)', 0.0, 5.0,
+                  lo_open=True),
+        ParamSpec('twin.tip_mass_kg', 0.0, 'kg', 'tip mass (7.5 kg in the gravity test)',
+                  0.0, 100.0),
+        ParamSpec('twin.joint_inertia_kgm2', 0.002, 'kg m^2',
+                  'inertia of pulley and joint about the axis, besides link and tip', 0.0, 10.0),
+        ParamSpec('twin.joint_damping_nms_per_rad', 0.3, 'N m s/rad', 'joint viscous damping',
+                  0.0, 100.0),
+        ParamSpec('twin.joint_coulomb_nm', 0.5, 'N m', 'joint Coulomb friction (bearings, cable)',
+                  0.0, 100.0),
+        ParamSpec('twin.joint_limit_rad', 0.9, 'rad', 'mechanical end stops at +-this angle',
+                  0.0, 1.5, lo_open=True),
+        ParamSpec('twin.horizontal_angle_rad', 0.0, 'rad',
+                  'joint angle at which the link is horizontal (gravity torque largest)',
+                  -math.pi, math.pi),
+        ParamSpec('twin.gravity_mps2', 9.81, 'm/s^2', 'gravity', 0.0, 20.0),
+        ParamSpec('twin.encoder_counts_per_rev', 16384, '', 'encoder resolution', 16, 2 ** 30),
+        ParamSpec('twin.force_noise_n', 2.0, 'N', 'load-cell noise (standard deviation)',
+                  0.0, 1000.0),
+        ParamSpec('twin.force_bias_n', 3.0, 'N', 'load-cell bias, drawn in [-this, this]',
+                  0.0, 1000.0),
+        ParamSpec('twin.pressure_noise_pa', 500.0, 'Pa', 'pressure sensor noise (std)',
+                  0.0, 1e5),
+        *_muscle_specs('twin', 'a', 'twin nominal truth,'),
+        *_muscle_specs('twin', 'b', 'twin nominal truth,'),
+    ]
+    return {p.name: p for p in s}
+
+
+#: All parameters by dotted name.
+SPEC: dict[str, ParamSpec] = _build_spec()
+
+
+class Settings:
+    """A validated, flat set of parameter values, every name in :data:`SPEC`.
+
+    Parameters
+    ----------
+    values : mapping, optional
+        Values overriding the defaults; each is validated against the spec.
+    """
+
+    def __init__(self, values: Mapping[str, Any] | None = None) -> None:
+        self._values = {name: p.default for name, p in SPEC.items()}
+        if values:
+            self._values.update(self._checked(values))
+        check_cross(self._values)
+
+    @staticmethod
+    def _checked(values: Mapping[str, Any]) -> dict[str, Any]:
+        out = {}
+        for key, value in values.items():
+            if key not in SPEC:
+                raise ParameterError(f'unknown parameter {key!r}' + _suggest(key))
+            out[key] = SPEC[key].validate(value)
+        return out
+
+    def __getitem__(self, name: str) -> Any:
+        return self._values[name]
+
+    def as_dict(self) -> dict[str, Any]:
+        """All values by dotted name."""
+        return dict(self._values)
+
+    def section(self, prefix: str) -> dict[str, Any]:
+        """Values under ``prefix.``, with the prefix removed."""
+        n = len(prefix) + 1
+        return {k[n:]: v for k, v in self._values.items() if k.startswith(prefix + '.')}
+
+    def replace(self, values: Mapping[str, Any]) -> 'Settings':
+        """A copy with ``values`` applied (validated)."""
+        merged = dict(self._values)
+        merged.update(self._checked(values))
+        return Settings(merged)
+
+    @classmethod
+    def from_files(cls, paths: Iterable[str | Path] = (),
+                   overrides: Mapping[str, Any] | None = None) -> 'Settings':
+        """Defaults, then each parameter file in order, then ``overrides``."""
+        values: dict[str, Any] = {}
+        for path in paths:
+            values.update(load_parameter_file(path))
+        if overrides:
+            values.update(overrides)
+        return cls(values)
+
+
+def check_cross(values: Mapping[str, Any]) -> None:
+    """Constraints between parameters (eq. 31 and the limits); raise :class:`ParameterError`."""
+    ti, td, alpha = values['controller.ti_s'], values['controller.td_s'], values['controller.alpha']
+    if not td < ti:
+        raise ParameterError(f'controller.td_s = {td!r}: must be < controller.ti_s = {ti!r} '
+                             '(eq. 31: 0 <= T_D < T_I)')
+    if td > 0.0 and alpha <= 0.0:
+        raise ParameterError(f'controller.alpha = {alpha!r}: must be in (0, 1) when '
+                             'controller.td_s > 0 (a lead with alpha = 0 is improper and its '
+                             'Tustin form has a pole at z = -1)')
+    lo, hi = values['limits.stiffness_min_nm_per_rad'], values['limits.stiffness_max_nm_per_rad']
+    if not lo < hi:
+        raise ParameterError(f'limits.stiffness_min_nm_per_rad = {lo!r}: must be < '
+                             f'limits.stiffness_max_nm_per_rad = {hi!r}')
+    if values['limits.pressure_max_pa'] > values['twin.valve_pressure_max_pa'] + 1e-9:
+        raise ParameterError(f'limits.pressure_max_pa = {values["limits.pressure_max_pa"]!r}: '
+                             f'must be <= twin.valve_pressure_max_pa = '
+                             f'{values["twin.valve_pressure_max_pa"]!r}')
+
+
+def _suggest(key: str) -> str:
+    import difflib
+    close = difflib.get_close_matches(key, SPEC.keys(), n=1)
+    return f' (did you mean {close[0]!r}?)' if close else ''
+
+
+def _flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f'{prefix}.{key}' if prefix else str(key)
+        if isinstance(value, Mapping):
+            out.update(_flatten(value, name))
+        else:
+            out[name] = value
+    return out
+
+
+def load_parameter_file(path: str | Path) -> dict[str, Any]:
+    """Read a parameter file into dotted names (not yet validated against each other).
+
+    Accepts the ROS 2 parameter-file format (``<node or /**>: ros__parameters: {...}``; the
+    sections of all nodes are merged, ``/**`` first) and plain nested YAML.  Unknown names and
+    bad values raise :class:`ParameterError` naming the file and key.
+    """
+    import yaml
+
+    path = Path(path)
+    try:
+        tree = yaml.safe_load(path.read_text())
+    except OSError as e:
+        raise ParameterError(f'{path}: cannot read parameter file ({e.strerror})') from e
+    except yaml.YAMLError as e:
+        raise ParameterError(f'{path}: not valid YAML ({e})') from e
+    if tree is None:
+        return {}
+    if not isinstance(tree, Mapping):
+        raise ParameterError(f'{path}: expected a mapping at the top level')
+    if any(isinstance(v, Mapping) and 'ros__parameters' in v for v in tree.values()):
+        flat: dict[str, Any] = {}
+        for node in sorted(tree, key=lambda n: n != '/**'):
+            section = tree[node]
+            if not isinstance(section, Mapping) or 'ros__parameters' not in section:
+                raise ParameterError(f'{path}: section {node!r} has no ros__parameters')
+            flat.update(_flatten(section['ros__parameters'] or {}))
+    else:
+        flat = _flatten(tree)
+    out = {}
+    for key, value in flat.items():
+        if key in NODE_ONLY:
+            continue
+        if key not in SPEC:
+            raise ParameterError(f'{path}: unknown parameter {key!r}' + _suggest(key))
+        try:
+            out[key] = SPEC[key].validate(value)
+        except ParameterError as e:
+            raise ParameterError(f'{path}: {e}') from None
+    return out
+
+
+#: Names that only ROS nodes declare (handled by the nodes, ignored offline).
+NODE_ONLY = frozenset({'use_sim_time', 'muscle', 'driver', 'qos_depth', 'publish_rate_hz'})
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse one ``KEY=VALUE`` (``--set``) into a validated pair."""
+    import yaml
+
+    if '=' not in text:
+        raise ParameterError(f'--set {text!r}: expected KEY=VALUE')
+    key, raw = text.split('=', 1)
+    key = key.strip()
+    if key not in SPEC:
+        raise ParameterError(f'--set: unknown parameter {key!r}' + _suggest(key))
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError:
+        value = raw
+    if SPEC[key].kind is str:
+        value = raw.strip()
+    return key, SPEC[key].validate(value)

@@ -1,0 +1,347 @@
+"""Simulated twin of the actuator module: valves, muscles, link, sensors.
+
+The twin is a physics model with its own "true" parameters, drawn (seeded) around the nominal
+MAS-40 constants, so that the controller's model never matches it exactly.
+
+* Valve (per muscle): transport delay, then the first-order lag of eq. (21) with its own true
+  epsilon, a slew-rate limit, and the range ``[0, min(P_max, supply)]``.
+* Air in the muscle: when the length changes faster than the valve can follow, the pressure
+  obeys the gas law ``P_abs V^n = const`` (n = 1 isothermal); this is the twin's physics and
+  not the paper's eq. (36), so the twin's true intrinsic stiffness differs from eq. (6).
+* Muscles: eq. (1) with the true constants and an almost exact sign; cables only pull
+  (``F >= 0``).
+* Link: locked (torque tests) or free: inertia of pulley, rod and tip mass, viscous and
+  Coulomb (stick-slip) joint friction, gravity, end stops, an external disturbance torque.
+* Sensors: encoder quantisation, load-cell noise and bias, pressure-sensor noise.
+
+Integration is semi-implicit Euler at ``substeps`` physics steps per control period; the valve
+lag is integrated exactly over each step, so it is stable at any step.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from .geometry import Geometry
+from .model import MuscleModel, MuscleParams
+
+__all__ = ['TwinConfig', 'Twin', 'Measurement', 'TrueState', 'draw_truth']
+
+
+class Measurement(NamedTuple):
+    """What the sensors report (SI): time s, joint angle rad (quantised), load-cell forces N,
+    valve pressures Pa."""
+
+    time_s: float
+    theta_rad: float
+    force_a_n: float
+    force_b_n: float
+    pressure_a_pa: float
+    pressure_b_pa: float
+
+
+class TrueState(NamedTuple):
+    """The twin's ground truth (SI)."""
+
+    time_s: float
+    theta_rad: float
+    theta_rate_rad_s: float
+    force_a_n: float
+    force_b_n: float
+    pressure_a_pa: float
+    pressure_b_pa: float
+    torque_nm: float
+    stiffness_nm_per_rad: float
+
+
+@dataclass(frozen=True)
+class TwinConfig:
+    """All true parameters of the twin (SI units; see ``twin.*`` in the spec)."""
+
+    geometry: Geometry
+    muscle_a: MuscleParams
+    muscle_b: MuscleParams
+    dt_s: float = 0.001
+    substeps: int = 2
+    valve_time_constant_a_s: float = 0.04
+    valve_time_constant_b_s: float = 0.04
+    valve_delay_s: float = 0.005
+    valve_slew_pa_per_s: float = 4.0e6
+    valve_pressure_max_pa: float = 8.0e5
+    supply_pressure_pa: float = 8.0e5
+    atmosphere_pa: float = 101325.0
+    polytropic_index: float = 1.0
+    friction_smoothing_mps: float = 0.0005
+    link_locked: bool = True
+    lock_angle_rad: float = 0.0
+    initial_angle_rad: float = 0.0
+    link_mass_kg: float = 0.9
+    link_length_m: float = 0.35
+    tip_mass_kg: float = 0.0
+    joint_inertia_kgm2: float = 0.002
+    joint_damping_nms_per_rad: float = 0.3
+    joint_coulomb_nm: float = 0.5
+    joint_limit_rad: float = 0.9
+    horizontal_angle_rad: float = 0.0
+    gravity_mps2: float = 9.81
+    encoder_counts_per_rev: int = 16384
+    force_noise_n: float = 2.0
+    force_bias_a_n: float = 0.0
+    force_bias_b_n: float = 0.0
+    pressure_noise_pa: float = 500.0
+    seed: int = 1
+    end_stop_stiffness_nm_per_rad: float = 5000.0
+    end_stop_damping_nms_per_rad: float = 50.0
+
+    def __post_init__(self) -> None:
+        if not (self.dt_s > 0 and math.isfinite(self.dt_s)):
+            raise ValueError(f'twin dt_s = {self.dt_s!r}: must be > 0 (s)')
+        if not (isinstance(self.substeps, int) and self.substeps >= 1):
+            raise ValueError(f'twin.substeps = {self.substeps!r}: must be an integer >= 1')
+
+    @property
+    def gravity_moment_kgm(self) -> float:
+        """m*l of rod and tip about the axis, kg m (gravity torque = this * g * cos)."""
+        return self.link_mass_kg * self.link_length_m / 2.0 + self.tip_mass_kg * self.link_length_m
+
+    @property
+    def inertia_kgm2(self) -> float:
+        """Total inertia about the joint axis, kg m^2."""
+        return (self.joint_inertia_kgm2 + self.link_mass_kg * self.link_length_m ** 2 / 3.0
+                + self.tip_mass_kg * self.link_length_m ** 2)
+
+    @classmethod
+    def from_settings(cls, settings) -> 'TwinConfig':
+        """The twin's truth from settings: nominal ``twin.a/b`` drawn by ``twin.truth_spread``."""
+        t = settings.section('twin')
+        nominal_a = MuscleParams.from_mapping(settings.section('twin.a'))
+        nominal_b = MuscleParams.from_mapping(settings.section('twin.b'))
+        truth = draw_truth(nominal_a, nominal_b, t['valve_time_constant_s'], t['truth_spread'],
+                           t['seed'], t['force_bias_n'])
+        keys = ('substeps', 'valve_delay_s', 'valve_slew_pa_per_s', 'valve_pressure_max_pa',
+                'supply_pressure_pa', 'atmosphere_pa', 'polytropic_index',
+                'friction_smoothing_mps', 'link_locked', 'lock_angle_rad', 'initial_angle_rad',
+                'link_mass_kg', 'link_length_m', 'tip_mass_kg', 'joint_inertia_kgm2',
+                'joint_damping_nms_per_rad', 'joint_coulomb_nm', 'joint_limit_rad',
+                'horizontal_angle_rad', 'gravity_mps2', 'encoder_counts_per_rev',
+                'force_noise_n', 'pressure_noise_pa', 'seed')
+        return cls(geometry=Geometry.from_settings(settings),
+                   dt_s=1.0 / settings['controller.rate_hz'],
+                   **truth, **{k: t[k] for k in keys})
+
+
+def draw_truth(nominal_a: MuscleParams, nominal_b: MuscleParams, valve_time_constant_s: float,
+               spread: float, seed: int, force_bias_n: float) -> dict:
+    """Draw the twin's true constants around the nominal ones (seeded, deterministic).
+
+    Each term group of each muscle (beta, elastic, friction, Stribeck velocity, volume) and each
+    valve's epsilon is scaled by ``1 + spread*u``, u uniform in [-1, 1]; each load cell gets a
+    bias uniform in ``[-force_bias_n, force_bias_n]``.
+    """
+    rng = np.random.default_rng([seed, 0x7417])
+    u = rng.uniform(-1.0, 1.0, size=(2, 6))
+    out = {}
+    for i, (side, p) in enumerate((('a', nominal_a), ('b', nominal_b))):
+        f = 1.0 + spread * u[i]
+        out[f'muscle_{side}'] = p.scaled(beta=f[0], elastic=f[1], friction=f[2],
+                                         stribeck=f[3], volume=f[4])
+        out[f'valve_time_constant_{side}_s'] = valve_time_constant_s * f[5]
+    bias = rng.uniform(-1.0, 1.0, size=2) * force_bias_n
+    out['force_bias_a_n'], out['force_bias_b_n'] = float(bias[0]), float(bias[1])
+    return out
+
+
+@dataclass
+class _Valve:
+    """State of one valve and the air in its muscle."""
+
+    eps_decay: float
+    pressure_pa: float = 0.0
+    delay: deque = field(default_factory=deque)
+
+
+class Twin:
+    """The simulated module.  ``step(p_cmd_a, p_cmd_b)`` advances one control period.
+
+    Parameters
+    ----------
+    config : TwinConfig
+    """
+
+    _NOISE_BLOCK = 4096
+
+    def __init__(self, config: TwinConfig) -> None:
+        self.config = config
+        self.geometry = config.geometry
+        vs = config.friction_smoothing_mps
+        self.muscle_a = MuscleModel(config.muscle_a, vs)
+        self.muscle_b = MuscleModel(config.muscle_b, vs)
+        self._h = config.dt_s / config.substeps
+        self._delay_steps = max(0, int(round(config.valve_delay_s / self._h)))
+        self.external_torque_nm = 0.0
+        self.reset()
+
+    @classmethod
+    def from_settings(cls, settings) -> 'Twin':
+        """Twin from :class:`~pam_actuator.core.params.Settings`."""
+        return cls(TwinConfig.from_settings(settings))
+
+    def reset(self, pressure_a_pa: float = 0.0, pressure_b_pa: float = 0.0) -> None:
+        """Back to the initial state (time 0, link at rest, given pressures), re-seeding noise."""
+        c = self.config
+        self.time_s = 0.0
+        self.theta_rad = c.lock_angle_rad if c.link_locked else c.initial_angle_rad
+        self.theta_rate_rad_s = 0.0
+        self.external_torque_nm = 0.0
+        self._valves = []
+        for eps, p0 in ((c.valve_time_constant_a_s, pressure_a_pa),
+                        (c.valve_time_constant_b_s, pressure_b_pa)):
+            v = _Valve(math.exp(-self._h / eps), p0)
+            v.delay = deque([p0] * self._delay_steps)
+            self._valves.append(v)
+        self._rng = np.random.default_rng([c.seed, 0x5E05])
+        self._noise = np.empty(0)
+        self._noise_i = 0
+        self._forces = self._muscle_forces()
+
+    # -- physics ----------------------------------------------------------------------------
+    def _muscle_forces(self) -> tuple[float, float]:
+        g = self.geometry
+        la, lb = g.lengths(self.theta_rad)
+        ra, rb = g.rates(self.theta_rate_rad_s)
+        pa, pb = self._valves[0].pressure_pa, self._valves[1].pressure_pa
+        fa = self.muscle_a.force(pa, la, ra)
+        fb = self.muscle_b.force(pb, lb, rb)
+        return (fa if fa > 0.0 else 0.0), (fb if fb > 0.0 else 0.0)   # cables only pull
+
+    def step(self, pressure_cmd_a_pa: float, pressure_cmd_b_pa: float) -> None:
+        """Apply pressure commands (Pa) for one control period and advance the physics.
+
+        Non-finite commands are treated as 0 Pa (the valve electronics' safe reading).
+        """
+        c = self.config
+        h = self._h
+        g = self.geometry
+        r = g.pulley_radius_m
+        p_top = min(c.valve_pressure_max_pa, c.supply_pressure_pa)
+        slew = c.valve_slew_pa_per_s * h
+        cmds = []
+        for cmd in (pressure_cmd_a_pa, pressure_cmd_b_pa):
+            if not math.isfinite(cmd):
+                cmd = 0.0
+            cmds.append(min(max(cmd, 0.0), p_top))
+        atm, npoly = c.atmosphere_pa, c.polytropic_index
+        ma, mb = self.muscle_a, self.muscle_b
+        inertia = c.inertia_kgm2
+        for _ in range(c.substeps):
+            la, lb = g.lengths(self.theta_rad)
+            rate = r * self.theta_rate_rad_s                  # L_b' = +rate, L_a' = -rate
+            for i, (valve, model, length, lrate) in enumerate(
+                    ((self._valves[0], ma, la, -rate), (self._valves[1], mb, lb, rate))):
+                if self._delay_steps:
+                    valve.delay.append(cmds[i])
+                    target = valve.delay.popleft()
+                else:
+                    target = cmds[i]
+                p = valve.pressure_pa
+                dp = (target - p) * (1.0 - valve.eps_decay)  # exact first-order lag, eq. (21)
+                if dp > slew:
+                    dp = slew
+                elif dp < -slew:
+                    dp = -slew
+                if lrate != 0.0:
+                    # gas law for the air that the valve has not yet exchanged
+                    dp -= npoly * (p + atm) * model.dvolume(length) / model.volume(length) * lrate * h
+                p += dp
+                valve.pressure_pa = 0.0 if p < 0.0 else p_top if p > p_top else p
+            fa, fb = self._muscle_forces()
+            self._forces = (fa, fb)
+            if not c.link_locked:
+                self._step_link(r * (fa - fb), h, inertia)
+            self.time_s += h
+        # keep time an exact multiple of dt against rounding
+        self.time_s = round(self.time_s / c.dt_s) * c.dt_s
+
+    def _step_link(self, muscle_torque: float, h: float, inertia: float) -> None:
+        c = self.config
+        th, om = self.theta_rad, self.theta_rate_rad_s
+        torque = (muscle_torque + self.external_torque_nm - c.joint_damping_nms_per_rad * om
+                  - c.gravity_moment_kgm * c.gravity_mps2 * math.cos(th - c.horizontal_angle_rad))
+        lim = c.joint_limit_rad
+        if th > lim:
+            torque -= c.end_stop_stiffness_nm_per_rad * (th - lim) + c.end_stop_damping_nms_per_rad * om
+        elif th < -lim:
+            torque -= c.end_stop_stiffness_nm_per_rad * (th + lim) + c.end_stop_damping_nms_per_rad * om
+        tc = c.joint_coulomb_nm
+        if om == 0.0 and abs(torque) <= tc:
+            return                                           # sticking (Karnopp)
+        if om == 0.0:
+            torque -= math.copysign(tc, torque)
+            om_new = om + torque / inertia * h
+        else:
+            om_new = om + (torque - math.copysign(tc, om)) / inertia * h
+            if om_new * om < 0.0:                            # friction stops it within the step
+                om_new = 0.0
+        self.theta_rate_rad_s = om_new
+        self.theta_rad = th + om_new * h
+
+    # -- sensors and truth ------------------------------------------------------------------
+    def _gauss(self) -> float:
+        if self._noise_i >= self._noise.size:
+            self._noise = self._rng.standard_normal(self._NOISE_BLOCK)
+            self._noise_i = 0
+        x = self._noise[self._noise_i]
+        self._noise_i += 1
+        return float(x)
+
+    def read_angle(self) -> float:
+        """The encoder reading alone (rad, quantised)."""
+        q = 2.0 * math.pi / self.config.encoder_counts_per_rev
+        return round(self.theta_rad / q) * q
+
+    def read(self) -> Measurement:
+        """One sensor sample at the present time."""
+        c = self.config
+        fa, fb = self._forces
+        return Measurement(
+            self.time_s,
+            self.read_angle(),
+            fa + c.force_bias_a_n + c.force_noise_n * self._gauss(),
+            fb + c.force_bias_b_n + c.force_noise_n * self._gauss(),
+            self._valves[0].pressure_pa + c.pressure_noise_pa * self._gauss(),
+            self._valves[1].pressure_pa + c.pressure_noise_pa * self._gauss(),
+        )
+
+    def true_stiffness(self) -> float:
+        """Intrinsic joint stiffness -dT/dtheta of the twin at constant air mass, N m/rad.
+
+        eq. (6) with the twin's true constants and the gas law ``dP/dL = -n P_abs V'/V``
+        (what a perturbation faster than the valve feels).
+        """
+        c = self.config
+        g = self.geometry
+        la, lb = g.lengths(self.theta_rad)
+        total = 0.0
+        for model, length, valve in ((self.muscle_a, la, self._valves[0]),
+                                     (self.muscle_b, lb, self._valves[1])):
+            p = valve.pressure_pa
+            dp_dl = -c.polytropic_index * (p + c.atmosphere_pa) * model.dvolume(length) / model.volume(length)
+            total += p * model.phi(length) + dp_dl * model.beta(length) - model.psi(length)
+        return g.pulley_radius_m ** 2 * total
+
+    def truth(self) -> TrueState:
+        """Ground truth at the present time."""
+        fa, fb = self._forces
+        return TrueState(self.time_s, self.theta_rad, self.theta_rate_rad_s, fa, fb,
+                         self._valves[0].pressure_pa, self._valves[1].pressure_pa,
+                         self.geometry.torque(fa, fb), self.true_stiffness())
+
+    @property
+    def pressures_pa(self) -> tuple[float, float]:
+        """True valve pressures (Pa)."""
+        return self._valves[0].pressure_pa, self._valves[1].pressure_pa
