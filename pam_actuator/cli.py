@@ -1,0 +1,53 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""``pam-actuator``: the tool CLI (bring-up, setpoints, recording, experiments, plots).
+
+Each subcommand lives in :mod:`pam_actuator.commands` as a module with ``add_parser(sub)`` and
+``run(args) -> int``.  Bad input ends with one line on stderr naming what was wrong and what is
+allowed, and exit code 2; nothing is written on a refused run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from .core.params import ParameterError
+from .core.scenarios import ScenarioError
+
+#: Subcommand modules under pam_actuator.commands, in the order of ``--help``.
+COMMANDS = ('experiment', 'params')
+
+
+class UsageError(ValueError):
+    """Bad command-line input that argparse cannot see (exit code 2)."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog='pam-actuator',
+        description='Torque and variable stiffness control of an antagonistic PAM pair.')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
+    for name in COMMANDS:
+        module = importlib.import_module(f'pam_actuator.commands.{name}')
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``pam-actuator``."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except (ParameterError, ScenarioError, UsageError) as e:
+        print(f'pam-actuator {args.command}: error: {e}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f'pam-actuator {args.command}: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,115 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""``pam-actuator experiment SCENARIO``: a closed loop on the twin without ROS, with metrics."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..core.controllers import CONTROLLER_TYPES
+from ..core.experiment import run_scenario
+from ..core.scenarios import BUILTIN, get_scenario
+from .common import add_settings_options, check_writable, fmt, settings_from_args, write_json
+
+#: Metrics shown in the table, in order.
+TABLE_KEYS = ('torque_rmse', 'torque_nrmse', 'torque_lag_ms', 'stiffness_rmse',
+              'stiffness_nrmse', 'stiffness_true_rmse', 'force_a_nrmse', 'saturation_fraction',
+              'stable')
+
+
+def add_parser(sub) -> None:
+    """Register the subcommand."""
+    p = sub.add_parser('experiment', help='run a scenario on the twin offline and print metrics',
+                       description='Run a closed-loop scenario on the simulated twin (no ROS) '
+                       'and print the tracking metrics. Built-in scenarios: '
+                       + ', '.join(BUILTIN) + '; or a scenario YAML file.')
+    p.add_argument('scenario', metavar='SCENARIO', help='built-in name or YAML file')
+    p.add_argument('--controller', choices=CONTROLLER_TYPES, default=None,
+                   help='force controller (default: passivity, or controller.type)')
+    add_settings_options(p)
+    p.add_argument('--json', metavar='FILE', help='write the metrics as JSON')
+    p.add_argument('--plot', metavar='FILE.png', help='draw references against measurements')
+    p.add_argument('--compare', action='store_true',
+                   help='run all four controllers and print one table')
+    p.add_argument('--quiet', action='store_true', help='no progress bar')
+    p.set_defaults(run=run)
+
+
+def _progress(desc: str, quiet: bool):
+    from tqdm import tqdm
+
+    bar = tqdm(total=100, desc=desc, unit='%', leave=False, disable=True if quiet else None,
+               file=sys.stderr)
+
+    def update(fraction: float) -> None:
+        bar.update(int(fraction * 100) - bar.n)
+        if fraction >= 1.0:
+            bar.close()
+    return update
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the experiment(s); outputs are written only after every run has succeeded."""
+    scenario = get_scenario(args.scenario)
+    extra = {'controller.type': args.controller} if args.controller else {}
+    settings = settings_from_args(args, extra)
+    settings.replace(dict(scenario.overrides))          # refuse bad overrides before running
+    check_writable(args.json, '--json')
+    check_writable(args.plot, '--plot')
+    controllers = CONTROLLER_TYPES if args.compare else (settings['controller.type'],)
+    results = {}
+    for name in controllers:
+        results[name] = run_scenario(scenario, settings.replace({'controller.type': name}),
+                                     progress=_progress(f'{scenario.name} {name}', args.quiet))
+    print(f'scenario {scenario.name}: {scenario.description}'.rstrip(': '))
+    rate = settings['controller.rate_hz']
+    print(f'twin, {rate:g} Hz control, {scenario.duration_s:g} s, metrics after '
+          f'{scenario.settle_s:g} s')
+    if args.compare:
+        _compare_table(results)
+    else:
+        _metrics_table(next(iter(results.values())).metrics)
+    if args.json:
+        data = ({k: r.metrics for k, r in results.items()} if args.compare
+                else next(iter(results.values())).metrics)
+        data = dict(data, scenario=scenario.name) if not args.compare else {
+            'scenario': scenario.name, 'controllers': data}
+        write_json(args.json, data)
+        print(f'metrics written to {args.json}')
+    if args.plot:
+        from ..plotting import plot_result
+        plot_result(next(iter(results.values())) if not args.compare
+                    else results['passivity'], args.plot)
+        print(f'plot written to {args.plot}')
+    return 0
+
+
+def _metrics_table(m: dict) -> None:
+    width = max(len(k) for k in TABLE_KEYS)
+    for key in TABLE_KEYS:
+        if key in m:
+            print(f'  {key:<{width}}  {fmt(m[key])}')
+    if 'posture_drift_rad' in m:
+        print(f'  {"posture_drift_rad":<{width}}  {fmt(m["posture_drift_rad"])}')
+        for h in m['posture_holds']:
+            print(f'    hold {h["start_s"]:5.1f}-{h["end_s"]:5.1f} s at {h["angle_rad"]:+.3f} rad:'
+                  f' drift {h["drift_rad"]:.4f} rad')
+    if 'bandwidth' in m:
+        print('  torque frequency response (measured / reference):')
+        print('    f [Hz]   gain [dB]   phase [deg]')
+        for row in m['bandwidth']['response']:
+            print(f'    {row["frequency_hz"]:6.2f}   {row["gain_db"]:9.2f}   '
+                  f'{row["phase_deg"]:11.1f}')
+        f3 = m['torque_minus3db_hz']
+        top = m['bandwidth']['response'][-1]['frequency_hz']
+        print(f'  torque -3 dB frequency: {fmt(f3) + " Hz" if f3 else f"above {top:g} Hz"}')
+
+
+def _compare_table(results: dict) -> None:
+    cols = ('torque_nrmse', 'torque_lag_ms', 'stiffness_nrmse', 'force_a_nrmse', 'stable')
+    print(f'  {"controller":<10}  ' + '  '.join(f'{c:>15}' for c in cols))
+    for name, r in results.items():
+        print(f'  {name:<10}  ' + '  '.join(f'{fmt(r.metrics.get(c)):>15}' for c in cols))
+    p, ff = results['passivity'].metrics, results['pid_ff'].metrics
+    if p['torque_nrmse'] and ff['torque_nrmse']:
+        print(f'  passivity / pid_ff torque_nrmse: {p["torque_nrmse"] / ff["torque_nrmse"]:.3f}')

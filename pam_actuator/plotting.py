@@ -1,0 +1,96 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""Figures in the style of the paper's Figs. 6-8 (matplotlib, no ROS).
+
+Colours follow the paper: dotted blue reference torque, cyan measured torque, dotted purple
+reference stiffness, green estimated stiffness, dotted pink reference agonist force, orange
+measured agonist force.  The twin's true intrinsic stiffness, which the paper could not
+measure, is drawn in grey.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+__all__ = ['plot_log', 'plot_result']
+
+
+def plot_log(log: Mapping[str, np.ndarray], path: str | Path, title: str = '',
+             holds: list[tuple[float, float]] | None = None,
+             bandwidth: Mapping[str, Any] | None = None) -> None:
+    """Draw torque, stiffness and agonist force (and the angle for a free link) to ``path``.
+
+    ``log`` holds arrays by the names of :data:`pam_actuator.core.experiment.LOG_KEYS`; keys
+    that are missing are skipped (a recording need not have the twin's truth).
+    """
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    t = np.asarray(log['time_s'])
+    show_angle = 'theta_rad' in log and np.ptp(log['theta_rad']) > 1e-3
+    rows = 3 + int(show_angle) + int(bandwidth is not None)
+    fig, axes = plt.subplots(rows, 1, figsize=(9, 2.4 * rows), squeeze=False)
+    axes = axes[:, 0]
+    ax = axes[0]
+    ax.plot(t, log['torque_ref_nm'], ':', color='tab:blue', lw=1.6, label='reference')
+    ax.plot(t, log['torque_nm'], '-', color='c', lw=1.0, label='measured')
+    ax.set_ylabel('torque [N m]')
+    ax.set_title(title or '(a) torque')
+    ax.legend(loc='upper right', fontsize=8)
+    ax = axes[1]
+    ax.plot(t, log['stiffness_ref_nm_per_rad'], ':', color='tab:purple', lw=1.6,
+            label='reference')
+    ax.plot(t, log['stiffness_est_nm_per_rad'], '-', color='tab:green', lw=1.0,
+            label='estimated, eq. (6)')
+    if 'stiffness_true_nm_per_rad' in log:
+        ax.plot(t, log['stiffness_true_nm_per_rad'], '-', color='0.6', lw=0.8,
+                label='twin: true intrinsic')
+    ax.set_ylabel('stiffness [N m/rad]')
+    ax.legend(loc='upper right', fontsize=8)
+    ax = axes[2]
+    ax.plot(t, log['force_ref_a_n'], ':', color='tab:pink', lw=1.6, label='reference')
+    ax.plot(t, log['force_a_n'], '-', color='tab:orange', lw=1.0, label='measured')
+    ax.set_ylabel('agonist force [N]')
+    ax.legend(loc='upper right', fontsize=8)
+    row = 3
+    if show_angle:
+        ax = axes[row]
+        ax.plot(t, log['theta_rad'], color='k', lw=1.0)
+        for a, b in holds or []:
+            ax.axvspan(a, b, color='gold', alpha=0.25, lw=0)
+        ax.set_ylabel('angle [rad]')
+        row += 1
+    for ax in axes[:row]:
+        ax.set_xlabel('time [s]')
+        ax.grid(alpha=0.3)
+    if bandwidth is not None:
+        ax = axes[row]
+        f = [r['frequency_hz'] for r in bandwidth['response']]
+        ax.semilogx(f, [r['gain_db'] for r in bandwidth['response']], 'o-', color='tab:blue')
+        ax.axhline(-3.0, color='r', ls='--', lw=0.8)
+        ax.set_xlabel('frequency [Hz]')
+        ax.set_ylabel('torque gain [dB]')
+        ax2 = ax.twinx()
+        ax2.semilogx(f, [r['phase_deg'] for r in bandwidth['response']], 's--', color='0.5')
+        ax2.set_ylabel('phase [deg]')
+        ax.grid(alpha=0.3, which='both')
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_result(result, path: str | Path) -> None:
+    """Plot an offline :class:`~pam_actuator.core.experiment.Result`."""
+    m = result.metrics
+    title = (f'{result.scenario.name} ({m["controller"]}): torque NRMSE '
+             f'{_f(m["torque_nrmse"])}, stiffness NRMSE {_f(m["stiffness_nrmse"])}')
+    plot_log(result.log, path, title, result.scenario.hold_windows(), m.get('bandwidth'))
+
+
+def _f(x) -> str:
+    return '-' if x is None else f'{x:.3f}'
