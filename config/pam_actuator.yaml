@@ -59,17 +59,17 @@
       type: passivity
       rate_hz: 1000.0
       valve_time_constant_s: 0.04
-      kp: 0.6
-      ti_s: 0.08
-      td_s: 0.004
-      xi: 5.0
-      alpha: 0.2
+      kp: 2.5
+      ti_s: 0.0105
+      td_s: 0.0026
+      xi: 10.0
+      alpha: 0.3
       force_reference_filter_s: 0.002
       rate_filter_s: 0.005
       accel_limit_mps2: 5.0
-      pid_kp: 0.5
-      pid_ti_s: 0.03
-      pid_td_s: 0.002
+      pid_kp: 2.5
+      pid_ti_s: 0.0105
+      pid_td_s: 0.0026
       pid_derivative_n: 10.0
     twin:
       seed: 1

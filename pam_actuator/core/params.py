@@ -171,6 +171,12 @@ def _build_spec() -> dict[str, ParamSpec]:
                   '|W_a + W_b| below which eq. (19) is treated as singular', 0.0, 1.0,
                   lo_open=True),
         # -- force controller ----------------------------------------------------------------
+        # Gains of C(s) and of the PID baselines: Ziegler-Nichols-like (section IV-B).  On the
+        # twin the force loop with C = K_P (Xi = 1, T_D = 0) oscillates at K_u = 11.5 with
+        # T_u = 21 ms; T_I = T_u/2, T_D = T_u/8 as in the ZN PID rule, K_P = 2.5 = 0.22 K_u
+        # (ZN's 0.6 K_u detuned so that the loop stays stable with 6 ms more latency, as in a
+        # real-time node suite at 500 Hz), Xi = 10, alpha = 0.3 (lead gain K_P/alpha = 8 at high
+        # frequency, against load-cell noise).  README "Gains" shows the measurement.
         ParamSpec('controller.type', 'passivity', '',
                   'force controller: passivity (eq. 28 + C(s) of eq. 31) or a baseline',
                   choices=('passivity', 'pid', 'pid_ff', 'leadlag')),
@@ -178,14 +184,14 @@ def _build_spec() -> dict[str, ParamSpec]:
                   read_only=True),
         ParamSpec('controller.valve_time_constant_s', 0.04, 's',
                   'epsilon of eq. (21) in the controller\'s valve model', 0.0, 1.0),
-        ParamSpec('controller.kp', 0.6, '1', 'K_P of C(s), eq. (31)', 0.0, 1000.0),
-        ParamSpec('controller.ti_s', 0.08, 's', 'T_I of C(s), eq. (31)', 0.0, 100.0,
+        ParamSpec('controller.kp', 2.5, '1', 'K_P of C(s), eq. (31)', 0.0, 1000.0),
+        ParamSpec('controller.ti_s', 0.0105, 's', 'T_I of C(s), eq. (31)', 0.0, 100.0,
                   lo_open=True),
-        ParamSpec('controller.td_s', 0.004, 's', 'T_D of C(s), eq. (31); 0 <= T_D < T_I',
+        ParamSpec('controller.td_s', 0.0026, 's', 'T_D of C(s), eq. (31); 0 <= T_D < T_I',
                   0.0, 100.0),
-        ParamSpec('controller.xi', 5.0, '1', 'Xi of C(s), eq. (31): limits the integral action',
+        ParamSpec('controller.xi', 10.0, '1', 'Xi of C(s), eq. (31): limits the integral action',
                   1.0, 1e6),
-        ParamSpec('controller.alpha', 0.2, '1',
+        ParamSpec('controller.alpha', 0.3, '1',
                   'alpha of C(s), eq. (31): derivative low-pass; > 0 when T_D > 0', 0.0, 1.0,
                   hi_open=True),
         ParamSpec('controller.force_reference_filter_s', 0.002, 's',
@@ -194,11 +200,11 @@ def _build_spec() -> dict[str, ParamSpec]:
                   'time constant of the filtered differentiators of L\' and L\'\'', 0.0, 1.0),
         ParamSpec('controller.accel_limit_mps2', 5.0, 'm/s^2',
                   'bound on |L\'\'| used in d(gamma)/dt, against encoder noise', 0.0, 1000.0),
-        ParamSpec('controller.pid_kp', 0.5, '1', 'PID proportional gain (force to force)',
+        ParamSpec('controller.pid_kp', 2.5, '1', 'PID proportional gain (force to force)',
                   0.0, 1000.0),
-        ParamSpec('controller.pid_ti_s', 0.03, 's', 'PID integral time', 0.0, 100.0,
+        ParamSpec('controller.pid_ti_s', 0.0105, 's', 'PID integral time', 0.0, 100.0,
                   lo_open=True),
-        ParamSpec('controller.pid_td_s', 0.002, 's', 'PID derivative time', 0.0, 100.0),
+        ParamSpec('controller.pid_td_s', 0.0026, 's', 'PID derivative time', 0.0, 100.0),
         ParamSpec('controller.pid_derivative_n', 10.0, '1',
                   'PID derivative filter: T_D*s/(1 + T_D/N*s)', 1.0, 1000.0),
         # -- the simulated twin --------------------------------------------------------------
