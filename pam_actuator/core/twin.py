@@ -183,6 +183,9 @@ class Twin:
         self.muscle_b = MuscleModel(config.muscle_b, vs)
         self._h = config.dt_s / config.substeps
         self._delay_steps = max(0, int(round(config.valve_delay_s / self._h)))
+        #: Supply pressure now, Pa; starts at ``config.supply_pressure_pa`` and may be lowered
+        #: at run time (supply loss, see core.faults).  ``reset()`` leaves it alone.
+        self.supply_pressure_pa = config.supply_pressure_pa
         self.external_torque_nm = 0.0
         self.reset()
 
@@ -229,12 +232,14 @@ class Twin:
         g = self.geometry
         r = g.pulley_radius_m
         p_top = min(c.valve_pressure_max_pa, c.supply_pressure_pa)
+        # a valve cannot fill above its present supply; it bleeds down toward it at its own lag
+        p_fill = min(p_top, self.supply_pressure_pa)
         slew = c.valve_slew_pa_per_s * h
         cmds = []
         for cmd in (pressure_cmd_a_pa, pressure_cmd_b_pa):
             if not math.isfinite(cmd):
                 cmd = 0.0
-            cmds.append(min(max(cmd, 0.0), p_top))
+            cmds.append(min(max(cmd, 0.0), p_fill))
         atm, npoly = c.atmosphere_pa, c.polytropic_index
         ma, mb = self.muscle_a, self.muscle_b
         inertia = c.inertia_kgm2
