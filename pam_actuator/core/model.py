@@ -235,6 +235,43 @@ class MuscleModel:
         return LengthTerms(self.beta(length_m), self.phi(length_m), self.elastic(length_m),
                            self.psi(length_m), self.volume(length_m), self.dvolume(length_m))
 
+    def terms(self, length_m: float, rate_mps: float) -> tuple:
+        """Every scalar term of eq. (1)-(15) at one length and rate, in one pass.
+
+        Returns
+        -------
+        (beta, phi, gamma, psi, volume, dvolume, dfriction) : tuple of float
+            beta in m^2, Phi in m, gamma in N, Psi in N/m, V in m^3, dV/dL in m^2 and
+            d(friction)/dL' in N/(m/s); each equal, to the last bit, to the method of that name.
+
+        Notes
+        -----
+        The control loop needs most of these at the same (L, L') every period; one call with
+        plain-float locals costs about as much as two of the single-term methods.
+        """
+        c = self._c
+        x = length_m
+        v = rate_mps
+        sv = 1.0 if v > 0.0 else -1.0 if v < 0.0 else 0.0
+        vs = self.smoothing_velocity_mps
+        if vs > 0.0:
+            s = math.tanh(v / vs)
+            ds = (1.0 - s * s) / vs
+        else:
+            s, ds = sv, 0.0
+        c2, c7, c8, c11, c13 = c[2], c[7], c[8], c[11], c[13]
+        e = c[12] * math.exp(-abs(v) * c13)
+        inner = c[9] + v * (c[10] + v * c11) + e
+        return (c[0] + x * (c[1] + x * c2),
+                c[1] + 2.0 * c2 * x,
+                c[3] + x * (c[4] + x * (c[5] + x * (c[6] + x * c7))) + c8 * x ** (2.0 / 3.0)
+                + s * inner,
+                (c[4] + x * (2.0 * c[5] + x * (3.0 * c[6] + x * 4.0 * c7))
+                 + (2.0 / 3.0) * c8 * x ** (-1.0 / 3.0)),
+                c[14] + x * (c[15] + x * (c[16] + x * c[17])),
+                c[15] + x * (2.0 * c[16] + x * 3.0 * c[17]),
+                ds * inner + s * (c[10] + 2.0 * c11 * v - sv * c13 * e))
+
     # -- friction ---------------------------------------------------------------------------
     def _sign(self, rate: float) -> tuple[float, float]:
         """(s, ds/dL') of the (smoothed) sign."""
@@ -262,31 +299,56 @@ class MuscleModel:
         return ds * inner + s * (c[10] + 2.0 * c[11] * v - sv * c[13] * e)
 
     # -- force ------------------------------------------------------------------------------
+    # The scalar methods below spell their terms out instead of calling the single-term methods:
+    # the twin and the controllers call them every period, and a Python call costs more than
+    # the arithmetic.  The expressions are the same, so are the results (bit for bit).
     def gamma(self, length_m: float, rate_mps: float) -> float:
         """gamma(L, L') = elastic + friction, N."""
-        return self.elastic(length_m) + self.friction(rate_mps)
+        c = self._c
+        x = length_m
+        v = rate_mps
+        vs = self.smoothing_velocity_mps
+        if vs > 0.0:
+            s = math.tanh(v / vs)
+        else:
+            s = 1.0 if v > 0.0 else -1.0 if v < 0.0 else 0.0
+        return (c[3] + x * (c[4] + x * (c[5] + x * (c[6] + x * c[7]))) + c[8] * x ** (2.0 / 3.0)
+                + s * (c[9] + v * (c[10] + v * c[11]) + c[12] * math.exp(-abs(v) * c[13])))
 
     def force(self, pressure_pa: float, length_m: float, rate_mps: float) -> float:
         """Muscle force F = P*beta - gamma, eq. (2), N."""
-        return pressure_pa * self.beta(length_m) - self.gamma(length_m, rate_mps)
+        c = self._c
+        x = length_m
+        return pressure_pa * (c[0] + x * (c[1] + x * c[2])) - self.gamma(x, rate_mps)
 
     def pressure(self, force_n: float, length_m: float, rate_mps: float) -> float:
         """Inverse of eq. (2): P = (F + gamma)/beta, Pa (unclamped; beta must be > 0)."""
-        return (force_n + self.gamma(length_m, rate_mps)) / self.beta(length_m)
+        c = self._c
+        x = length_m
+        return (force_n + self.gamma(x, rate_mps)) / (c[0] + x * (c[1] + x * c[2]))
 
     def dpressure_dlength(self, pressure_pa: float, length_m: float) -> float:
         """dP/dL of eq. (15)/(36): (zeta - P)/V * dV/dL, Pa/m."""
-        return (self.zeta_pa - pressure_pa) / self.volume(length_m) * self.dvolume(length_m)
+        c = self._c
+        x = length_m
+        return ((self.zeta_pa - pressure_pa) / (c[14] + x * (c[15] + x * (c[16] + x * c[17])))
+                * (c[15] + x * (2.0 * c[16] + x * 3.0 * c[17])))
 
     def dforce_dlength(self, pressure_pa: float, length_m: float) -> float:
         """dF/dL = P*Phi + (dP/dL)*beta - Psi, eq. (9)-(10), N/m."""
+        c = self._c
         x = length_m
-        return (pressure_pa * self.phi(x) + self.dpressure_dlength(pressure_pa, x) * self.beta(x)
-                - self.psi(x))
+        c2, c7, c8 = c[2], c[7], c[8]
+        dp_dl = ((self.zeta_pa - pressure_pa) / (c[14] + x * (c[15] + x * (c[16] + x * c[17])))
+                 * (c[15] + x * (2.0 * c[16] + x * 3.0 * c[17])))                # eq. (15)
+        return (pressure_pa * (c[1] + 2.0 * c2 * x) + dp_dl * (c[0] + x * (c[1] + x * c2))
+                - (c[4] + x * (2.0 * c[5] + x * (3.0 * c[6] + x * 4.0 * c7))
+                   + (2.0 / 3.0) * c8 * x ** (-1.0 / 3.0)))
 
     def gamma_rate(self, length_m: float, rate_mps: float, accel_mps2: float) -> float:
         """d(gamma)/dt = Psi*L' + d(friction)/dL' * L'', N/s (needed by eq. 28)."""
-        return self.psi(length_m) * rate_mps + self.dfriction(rate_mps) * accel_mps2
+        terms = self.terms(length_m, rate_mps)
+        return terms[3] * rate_mps + terms[6] * accel_mps2
 
     # -- arrays -----------------------------------------------------------------------------
     def force_array(self, pressure_pa, length_m, rate_mps) -> np.ndarray:
