@@ -35,6 +35,11 @@ twin/stiffness_true         std_msgs/msg/Float64                 twin only: true
                                                                  stiffness, N m/rad
 clock                       rosgraph_msgs/msg/Clock              lockstep mode only (absolute
                                                                  /clock)
+hardware_state              std_msgs/msg/String                  hardware_interface state:
+                                                                 disabled, enabled or fault
+                                                                 (latched, transient local)
+emergency_stop              std_msgs/msg/Bool                    true: enter the safe state and
+                                                                 latch (also a Trigger service)
 ==========================  ===================================  =================================
 """
 
@@ -53,6 +58,8 @@ MUSCLE_PRESSURES = 'muscle_pressures'
 FORCE_REFERENCES = 'force_references'
 TWIN_TRUTH = 'twin/truth'
 TWIN_STIFFNESS_TRUE = 'twin/stiffness_true'
+HARDWARE_STATE = 'hardware_state'
+EMERGENCY_STOP = 'emergency_stop'
 
 
 def pressure_command(muscle: str) -> str:
@@ -76,4 +83,6 @@ TYPES = {
     pressure_command('b'): 'sensor_msgs/msg/FluidPressure',
     TWIN_TRUTH: 'sensor_msgs/msg/JointState',
     TWIN_STIFFNESS_TRUE: 'std_msgs/msg/Float64',
+    HARDWARE_STATE: 'std_msgs/msg/String',
+    EMERGENCY_STOP: 'std_msgs/msg/Bool',
 }
