@@ -401,7 +401,14 @@ def load_parameter_file(path: str | Path) -> dict[str, Any]:
 
 
 #: Names that only ROS nodes declare (handled by the nodes, ignored offline).
-NODE_ONLY = frozenset({'use_sim_time', 'muscle', 'driver', 'qos_depth', 'publish_rate_hz'})
+NODE_ONLY = frozenset({'use_sim_time', 'muscle', 'driver', 'qos_depth', 'publish_rate_hz',
+                       # pam_actuator.nodes.params.NODE_SPEC (hardware_interface, allocator,
+                       # force_controller): safety, lockstep and watchdog settings
+                       'driver_config', 'lockstep', 'lockstep_patience_s', 'auto_enable',
+                       'safe_state', 'safe_ramp_s', 'safe_cocontract_pa', 'enable_ramp_s',
+                       'command_timeout_periods', 'sample_timeout_periods',
+                       'setpoint_timeout_s', 'torque_slew_nm_per_s',
+                       'stiffness_slew_nm_per_rad_s', 'diagnostics_rate_hz'})
 
 
 def parse_override(text: str) -> tuple[str, Any]:
