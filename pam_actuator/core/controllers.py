@@ -107,6 +107,9 @@ class ControllerOutput(NamedTuple):
     saturated: bool
 
 
+_new_tuple = tuple.__new__
+
+
 class ForceController:
     """Force controller of one muscle (eq. 21-31 and baselines).
 
@@ -187,12 +190,13 @@ class ForceController:
                              f'force_ref_n={force_ref_n!r}, force_n={force_n!r}, '
                              f'pressure_pa={pressure_pa!r}, length_m={length_m!r}, '
                              f'rate_mps={rate_mps!r}')
-        cfg, m = self.config, self.model
-        beta = m.beta(length_m)
-        gamma = m.gamma(length_m, rate_mps)
+        cfg = self.config
+        # one pass over the model's terms at (L, L'): beta, Phi, gamma, Psi, d(friction)/dL'
+        beta, phi, gamma, psi, _, _, dfriction = self.model.terms(length_m, rate_mps)
         error = force_ref_n - force_n                                          # eq. (23)
-        saved = self.feedback.state
-        u = self.feedback.step(error)                                          # -v = C(s) F_e
+        feedback = self.feedback
+        saved_s1, saved_s2 = feedback.s1, feedback.s2
+        u = feedback.step(error)                                               # -v = C(s) F_e
         fr_dot = self._fr_dot.step(force_ref_n)
         if self._fr_dot_lp is not None:
             fr_dot = self._fr_dot_lp.step(fr_dot)
@@ -201,8 +205,8 @@ class ForceController:
         ldd = lim if ldd > lim else -lim if ldd < -lim else ldd
         if self._passivity:
             # eq. (28): feedforward F_r + eps F_r', passifying eps (gamma' - P beta'), feedback.
-            beta_dot = m.phi(length_m) * rate_mps
-            gamma_dot = m.gamma_rate(length_m, rate_mps, ldd)
+            beta_dot = phi * rate_mps
+            gamma_dot = psi * rate_mps + dfriction * ldd                       # gamma_rate()
             force_cmd = (force_ref_n + cfg.valve_time_constant_s
                          * (fr_dot - pressure_pa * beta_dot + gamma_dot) + u)
         elif self._ff:
@@ -215,16 +219,17 @@ class ForceController:
         if not raw <= pmax:  # also catches NaN
             saturated = True
             if not math.isfinite(raw) or error > 0.0:
-                self.feedback.state = saved                                    # anti-windup
+                feedback.s1, feedback.s2 = saved_s1, saved_s2                  # anti-windup
             cmd = pmax if raw == raw else self._last.pressure_cmd_pa
         elif raw < 0.0:
             saturated = True
             if error < 0.0:
-                self.feedback.state = saved
+                feedback.s1, feedback.s2 = saved_s1, saved_s2
             cmd = 0.0
         else:
             cmd = raw
-        out = ControllerOutput(cmd, force_cmd if math.isfinite(force_cmd) else 0.0, error,
-                               saturated)
+        # tuple.__new__ skips the NamedTuple's Python-level __new__ (a third of its cost)
+        out = _new_tuple(ControllerOutput, (cmd, force_cmd if math.isfinite(force_cmd) else 0.0,
+                                            error, saturated))
         self._last = out
         return out
