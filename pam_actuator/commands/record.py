@@ -1,0 +1,100 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""``pam-actuator record DIR``: every topic of one suite into a rosbag2 directory (MCAP)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+from .. import topics
+from ..tools.recorder import RECORDER_NODE_NAME
+
+#: How often the graph is looked at for topics whose publishers have not appeared yet (s).
+GRAPH_POLL_S = 0.2
+
+
+def add_parser(sub) -> None:
+    """Register the subcommand."""
+    p = sub.add_parser(
+        'record', help='record every topic of a suite into a rosbag2 directory (MCAP)',
+        description='Record every topic of one suite (pam_actuator.topics.TYPES, in the '
+        'namespace) into a new rosbag2 directory (metadata.yaml + MCAP, version 9), from raw '
+        'subscriptions. Log time = receive time (system clock); header stamps are kept. '
+        'Ctrl-C, SIGTERM or the end of --duration closes the bag.')
+    p.add_argument('dir', metavar='DIR', help='bag directory to create (must not exist)')
+    p.add_argument('--namespace', default='/', metavar='NS',
+                   help='namespace of the suite, e.g. /knee (default: /)')
+    p.add_argument('--duration', type=float, default=None, metavar='S',
+                   help='stop after S seconds (default: until Ctrl-C or SIGTERM)')
+    p.set_defaults(run=run)
+
+
+def check_new_bag_dir(path: str | Path, option: str) -> Path:
+    """Refuse a bag directory that exists already (nothing is overwritten)."""
+    from ..cli import UsageError
+
+    path = Path(path)
+    if path.exists():
+        raise UsageError(f'{option} {path}: exists already; give a new directory '
+                         '(a bag is never overwritten)')
+    probe = path.resolve().parent
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise UsageError(f'{option} {path}: {probe} is not a directory')
+    return path
+
+
+def check_duration(value: float | None, option: str = '--duration') -> None:
+    """A duration must be a finite number of seconds > 0."""
+    from ..cli import UsageError
+
+    if value is not None and not (math.isfinite(value) and value > 0.0):
+        raise UsageError(f'{option} = {value!r}: must be a finite number of seconds > 0')
+
+
+def run(args: argparse.Namespace) -> int:
+    """Record until Ctrl-C, SIGTERM or the end of the duration."""
+    from ..tools.recorder import Recorder
+    from ..tools.rosutil import StopSignal, full_topic, normalize_namespace, ros_context
+
+    namespace = normalize_namespace(args.namespace)
+    check_duration(args.duration)
+    path = check_new_bag_dir(args.dir, 'DIR')
+    wanted = {full_topic(namespace, name): kind for name, kind in topics.TYPES.items()}
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    with StopSignal() as stop, ros_context() as context:
+        node = rclpy.create_node(RECORDER_NODE_NAME, namespace=namespace, context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        recorder = Recorder(node, path, wanted, custom_data={'pam_actuator.namespace': namespace})
+        print(f'recording {len(wanted)} topics of {namespace} to {path} '
+              f'({"for %g s" % args.duration if args.duration else "until Ctrl-C"})',
+              flush=True)
+        start = time.monotonic()
+        next_poll = start
+        try:
+            while not stop.is_set():
+                now = time.monotonic()
+                if args.duration is not None and now - start >= args.duration:
+                    break
+                if now >= next_poll:
+                    recorder.poll_graph()
+                    next_poll = now + GRAPH_POLL_S
+                executor.spin_once(timeout_sec=0.05)
+        finally:
+            recorder.close()
+            executor.remove_node(node)
+            node.destroy_node()
+    total = sum(recorder.counts.values())
+    missing = [n for n in wanted if n not in recorder.subscribed]
+    print(f'bag closed: {path} ({total} messages in {len(recorder.subscribed)} topics)')
+    if missing:
+        print('  never published: ' + ', '.join(missing), file=sys.stderr)
+    return 0

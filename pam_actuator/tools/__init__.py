@@ -1,0 +1,12 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""The machinery behind ``pam-actuator bringup``, ``setpoint``, ``record`` and ``plot``.
+
+* :mod:`.rosutil`: namespaces, QoS of the setpoints, a private rclpy context with the tools' own
+  SIGINT/SIGTERM handling.
+* :mod:`.recorder`: a rosbag2 (MCAP) recorder of raw CDR messages through ``rosbags``.
+* :mod:`.baglog`: a recorded bag back into the offline loop's log arrays and metrics (no ROS).
+* :mod:`.player`: setpoints once, or a scenario's profile played on the setpoint topics.
+* :mod:`.suite`: the suite's nodes as child processes, each in its own process group.
+
+Only :mod:`.baglog` may be imported without rclpy installed.
+"""

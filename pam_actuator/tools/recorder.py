@@ -1,0 +1,146 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""Record a suite's topics into a rosbag2 directory (metadata.yaml + MCAP) through ``rosbags``.
+
+The subscriptions are raw (``create_subscription(..., raw=True)``): the bytes written are the
+CDR that came off the wire, exactly.  ``rclpy.serialization.serialize_message`` is not used,
+since it can append padding that CDR readers reject.
+
+Timestamps: the bag's log time of a message is its *receive time*, taken by the middleware on
+the system clock (``received_timestamp`` of the message info), as ``ros2 bag record`` does.
+Sample times are in the messages' header stamps, which the bag keeps untouched (in lockstep
+mode they are simulated time).  :mod:`.baglog` uses both.
+
+QoS: a topic is subscribed once its first publisher is seen, adapted to the publishers as
+rosbag2 does: reliable if every publisher is reliable (else best effort), transient-local if
+every publisher is (so a setpoint published before the recording started is still recorded),
+else volatile.  The publishers' QoS profiles go into metadata.yaml for ``ros2 bag play``.
+"""
+
+from __future__ import annotations
+
+import time
+from functools import partial
+from pathlib import Path
+from typing import Mapping
+
+from .rosutil import message_class
+
+__all__ = ['Recorder', 'RECORDER_NODE_NAME', 'BAG_VERSION']
+
+#: Node name of the recorder (bringup looks for it in the graph).
+RECORDER_NODE_NAME = 'pam_recorder'
+#: rosbag2 metadata version written (9 is what Jazzy writes).
+BAG_VERSION = 9
+_QUEUE_DEPTH = 1000
+
+
+def _to_rosbags_qos(profile):
+    """An rclpy QoSProfile as a ``rosbags`` Qos for metadata.yaml."""
+    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                    QosReliability, QosTime)
+
+    def duration(d) -> QosTime:
+        ns = d.nanoseconds
+        return QosTime(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
+
+    return Qos(history=QosHistory(int(profile.history)), depth=int(profile.depth),
+               reliability=QosReliability(int(profile.reliability)),
+               durability=QosDurability(int(profile.durability)),
+               deadline=duration(profile.deadline), lifespan=duration(profile.lifespan),
+               liveliness=QosLiveliness(int(profile.liveliness)),
+               liveliness_lease_duration=duration(profile.liveliness_lease_duration),
+               avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+def _adapted_qos(infos):
+    """The subscription QoS that matches every publisher in ``infos`` (see module docs)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
+    latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=_QUEUE_DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+class Recorder:
+    """Raw-CDR recorder of a fixed set of topics into a new rosbag2 directory.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The node whose subscriptions receive the messages (the caller spins it).
+    path : str or Path
+        The bag directory; must not exist yet.
+    topics : mapping of str to str
+        Absolute topic name -> ROS type string.
+    custom_data : mapping of str to str, optional
+        Written into metadata.yaml (``custom_data``).
+    """
+
+    def __init__(self, node, path: str | Path, topics: Mapping[str, str],
+                 custom_data: Mapping[str, str] | None = None) -> None:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.typesys import Stores, get_typestore
+
+        self.node = node
+        self.path = Path(path)
+        self._typestore = get_typestore(Stores.ROS2_JAZZY)
+        self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+        for key, value in (custom_data or {}).items():
+            self._writer.set_custom_data(key, str(value))
+        self._writer.open()
+        self._pending = dict(topics)
+        self._subscriptions = []
+        self._wrong_type: set[str] = set()
+        self.counts: dict[str, int] = {name: 0 for name in topics}
+        self.closed = False
+
+    @property
+    def subscribed(self) -> list[str]:
+        """Topics subscribed so far (their first publisher has been seen)."""
+        return [name for name in self.counts if name not in self._pending]
+
+    def poll_graph(self) -> None:
+        """Subscribe to the topics whose first publisher has appeared since the last call."""
+        for name, type_string in list(self._pending.items()):
+            infos = self.node.get_publishers_info_by_topic(name)
+            if not infos:
+                continue
+            right = [i for i in infos if i.topic_type == type_string]
+            if len(right) < len(infos) and name not in self._wrong_type:
+                self._wrong_type.add(name)
+                self.node.get_logger().warning(
+                    f'{name}: a publisher of another type than {type_string} is ignored')
+            if not right:
+                continue
+            connection = self._writer.add_connection(
+                name, type_string, typestore=self._typestore,
+                offered_qos_profiles=[_to_rosbags_qos(i.qos_profile) for i in right])
+            self._subscriptions.append(self.node.create_subscription(
+                message_class(type_string), name, partial(self._on_message, name, connection),
+                _adapted_qos(right), raw=True))
+            del self._pending[name]
+
+    def _on_message(self, name: str, connection, data: bytes, info) -> None:
+        """Write one raw message at its receive time."""
+        if self.closed:
+            return
+        stamp_ns = info.get('received_timestamp', 0) if isinstance(info, dict) else 0
+        try:
+            self._writer.write(connection, int(stamp_ns) or time.time_ns(), data)
+            self.counts[name] += 1
+        except Exception as e:  # a full disk must not kill the recorder; report and go on
+            self.node.get_logger().error(f'{name}: cannot write to {self.path}: {e}',
+                                         throttle_duration_sec=5.0)
+
+    def close(self) -> None:
+        """Stop receiving and finish the bag (metadata.yaml written); idempotent."""
+        if self.closed:
+            return
+        self.closed = True
+        for sub in self._subscriptions:
+            self.node.destroy_subscription(sub)
+        self._subscriptions.clear()
+        self._writer.close()
