@@ -71,6 +71,23 @@
       pid_ti_s: 0.0105
       pid_td_s: 0.0026
       pid_derivative_n: 10.0
+    faults:
+      force_min_n: -200.0
+      force_max_n: 8000.0
+      pressure_min_pa: -20000.0
+      pressure_max_pa: 850000.0
+      angle_max_rad: 1.2
+      joint_rate_max_rad_s: 50.0
+      frozen_samples: 50
+      frozen_force_tolerance_n: 0.01
+      frozen_pressure_tolerance_pa: 1.0
+      model_window_samples: 50
+      model_tolerance_n: 150.0
+      model_tolerance_rel: 0.1
+      pressure_deficit_pa: 100000.0
+      pressure_deficit_samples: 20
+      valve_watchdog_s: 0.02
+      inject: ''
     twin:
       seed: 1
       truth_spread: 0.03

@@ -207,6 +207,50 @@ def _build_spec() -> dict[str, ParamSpec]:
         ParamSpec('controller.pid_td_s', 0.0026, 's', 'PID derivative time', 0.0, 100.0),
         ParamSpec('controller.pid_derivative_n', 10.0, '1',
                   'PID derivative filter: T_D*s/(1 + T_D/N*s)', 1.0, 1000.0),
+        # -- sensor-fault detection and injection (core.faults) -------------------------------
+        ParamSpec('faults.force_min_n', -200.0, 'N',
+                  'lowest plausible load-cell reading; below it the reading is out of range',
+                  -1e5, 1e5),
+        ParamSpec('faults.force_max_n', 8000.0, 'N',
+                  'highest plausible load-cell reading; above it the reading is out of range',
+                  -1e5, 1e5),
+        ParamSpec('faults.pressure_min_pa', -20000.0, 'Pa',
+                  'lowest plausible pressure reading (gauge); below it out of range', -1e6, 1e6),
+        ParamSpec('faults.pressure_max_pa', 850000.0, 'Pa',
+                  'highest plausible pressure reading (gauge); above it out of range', -1e6, 1e7),
+        ParamSpec('faults.angle_max_rad', 1.2, 'rad',
+                  'largest plausible |theta - theta0|; beyond it the encoder is out of range',
+                  0.0, 2 * math.pi, lo_open=True),
+        ParamSpec('faults.joint_rate_max_rad_s', 50.0, 'rad/s',
+                  'fastest physical joint rate: a larger angle step between two samples is an '
+                  'encoder jump', 0.0, 1e4, lo_open=True),
+        ParamSpec('faults.frozen_samples', 50, 'samples',
+                  'a force or pressure reading that does not change for this many samples is '
+                  'frozen (0: check off)', 0, 1000000),
+        ParamSpec('faults.frozen_force_tolerance_n', 0.01, 'N',
+                  'load-cell change that still counts as no change (below the noise)', 0.0, 1e4),
+        ParamSpec('faults.frozen_pressure_tolerance_pa', 1.0, 'Pa',
+                  'pressure change that still counts as no change (below the noise)', 0.0, 1e6),
+        ParamSpec('faults.model_window_samples', 50, 'samples',
+                  'window of the mean load-cell-minus-model (eq. 1) force residual '
+                  '(0: check off)', 0, 1000000),
+        ParamSpec('faults.model_tolerance_n', 150.0, 'N',
+                  'absolute part of the allowed mean force residual', 0.0, 1e5),
+        ParamSpec('faults.model_tolerance_rel', 0.1, '1',
+                  'part of the allowed mean force residual relative to the mean model force',
+                  0.0, 10.0),
+        ParamSpec('faults.pressure_deficit_pa', 1.0e5, 'Pa',
+                  'shortfall of the measured pressure below the valve model (eq. 21) that '
+                  'counts toward a supply fault', 0.0, 1e6, lo_open=True),
+        ParamSpec('faults.pressure_deficit_samples', 20, 'samples',
+                  'consecutive samples of pressure shortfall that make a supply fault '
+                  '(0: check off)', 0, 1000000),
+        ParamSpec('faults.valve_watchdog_s', 0.02, 's',
+                  'twin only: the valve firmware vents if no fresh command for this long '
+                  '(0: no watchdog)', 0.0, 10.0),
+        ParamSpec('faults.inject', '', '',
+                  'twin only: faults to inject, KIND[:CHANNEL][=VALUE]@START[..END]; ... '
+                  '(twin time, s; see core.faults)'),
         # -- the simulated twin --------------------------------------------------------------
         ParamSpec('twin.seed', 1, '', 'seed of the twin\'s truth draw and sensor noise', 0,
                   2 ** 31 - 1),
@@ -335,6 +379,11 @@ def check_cross(values: Mapping[str, Any]) -> None:
     if not lo < hi:
         raise ParameterError(f'limits.stiffness_min_nm_per_rad = {lo!r}: must be < '
                              f'limits.stiffness_max_nm_per_rad = {hi!r}')
+    for what, unit in (('force', 'n'), ('pressure', 'pa')):
+        lo, hi = values[f'faults.{what}_min_{unit}'], values[f'faults.{what}_max_{unit}']
+        if not lo < hi:
+            raise ParameterError(f'faults.{what}_min_{unit} = {lo!r}: must be < '
+                                 f'faults.{what}_max_{unit} = {hi!r}')
     if values['limits.pressure_max_pa'] > values['twin.valve_pressure_max_pa'] + 1e-9:
         raise ParameterError(f'limits.pressure_max_pa = {values["limits.pressure_max_pa"]!r}: '
                              f'must be <= twin.valve_pressure_max_pa = '
