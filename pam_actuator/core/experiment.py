@@ -24,7 +24,7 @@ import numpy as np
 from .allocator import Allocator
 from .controllers import ForceController
 from .filters import Differentiator
-from .metrics import bandwidth_analysis, scenario_metrics
+from .metrics import bandwidth_analysis, is_stable, scenario_metrics
 from .params import Settings
 from .scenarios import Scenario
 from .twin import Twin
@@ -93,7 +93,8 @@ class Result:
     metrics: dict[str, Any]
 
 
-def _initial_pressures(loop: ClosedLoop, torque_nm: float, stiffness: float) -> tuple[float, float]:
+def _initial_pressures(loop: ClosedLoop, torque_nm: float,
+                       stiffness: float) -> tuple[float, float]:
     """Pressures that realise the first references, so a run starts from equilibrium."""
     theta = loop.twin.theta_rad
     a = loop.allocator.step(torque_nm, stiffness, theta, 0.0)
@@ -156,6 +157,11 @@ def run_scenario(scenario: Scenario, settings: Settings | None = None,
                                                   log['torque_nm'], bw['frequencies_hz'],
                                                   bw['dwell_s'], bw['discard_s'])
         metrics['torque_minus3db_hz'] = metrics['bandwidth']['minus3db_hz']
+        # a sweep's error grows with frequency by design: judge stability dwell by dwell
+        t, dwell = log['time_s'], bw['dwell_s']
+        metrics['stable'] = all(
+            is_stable(log, (t >= i * dwell + bw['discard_s']) & (t < (i + 1) * dwell), dt)
+            for i in range(len(bw['frequencies_hz'])))
     if scenario.hand:
         metrics.update(posture_drift(log, scenario))
     metrics['controller'] = settings['controller.type']

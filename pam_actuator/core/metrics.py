@@ -103,7 +103,7 @@ def scenario_metrics(log: dict[str, np.ndarray], settle_s: float, dt_s: float) -
         'stiffness_rmse': st['rmse'], 'stiffness_nrmse': st['nrmse'],
         'stiffness_lag_ms': st['lag_ms'],
         'force_a_rmse': fa['rmse'], 'force_a_nrmse': fa['nrmse'],
-        'stable': is_stable(log, sel),
+        'stable': is_stable(log, sel, dt_s),
     }
     if 'stiffness_true_nm_per_rad' in log:
         true = tracking(log['stiffness_ref_nm_per_rad'][sel],
@@ -115,19 +115,48 @@ def scenario_metrics(log: dict[str, np.ndarray], settle_s: float, dt_s: float) -
     return out
 
 
-def is_stable(log: dict[str, np.ndarray], sel: np.ndarray) -> bool:
-    """True if every logged signal is finite and the torque error does not grow.
+def is_stable(log: dict[str, np.ndarray], sel: np.ndarray, dt_s: float = 0.001) -> bool:
+    """True if the run shows neither divergence nor a sustained oscillation.
 
-    Growth test: the RMS torque error over the last quarter of the settled run is at most twice
-    that over the first quarter plus 1 N m (noise floor), and never above 50 N m.
+    * every logged signal is finite;
+    * the torque error does not grow: its RMS over the last quarter of the settled run is at
+      most twice that over the first quarter plus 1 N m (noise floor), and below 50 N m;
+    * no limit cycle: the torque error has no spectral line, at frequencies the reference does
+      not contain (above 1.5x and 2 Hz beyond its highest component), whose amplitude exceeds
+      5 % of the reference's half range or 0.5 N m, harmonics of the reference excepted.  A
+      saturating loop can oscillate without growing; this catches it.
     """
-    for key, values in log.items():
+    for values in log.values():
         if np.asarray(values).dtype.kind == 'f' and not np.all(np.isfinite(values)):
             return False
-    err = (log['torque_nm'] - log['torque_ref_nm'])[sel]
+    ref = np.asarray(log['torque_ref_nm'])[sel]
+    err = (np.asarray(log['torque_nm']) - np.asarray(log['torque_ref_nm']))[sel]
     if err.size < 8:
         return True
     q = err.size // 4
     first = float(np.sqrt(np.mean(err[:q] ** 2)))
     last = float(np.sqrt(np.mean(err[-q:] ** 2)))
-    return last <= 2.0 * first + 1.0 and last < 50.0
+    if not (last <= 2.0 * first + 1.0 and last < 50.0):
+        return False
+    return oscillation_amplitude(ref, err, dt_s) <= max(0.05 * 0.5 * float(np.ptp(ref)), 0.5)
+
+
+def oscillation_amplitude(reference: np.ndarray, error: np.ndarray, dt_s: float) -> float:
+    """Largest sine amplitude in ``error`` at frequencies absent from ``reference`` (unit of
+    the signals); 0 if there is no such band below the Nyquist frequency."""
+    n = reference.size
+    window = np.hanning(n)
+    scale = 2.0 / window.sum()
+    freqs = np.fft.rfftfreq(n, dt_s)
+    r = np.abs(np.fft.rfft((reference - reference.mean()) * window)) * scale
+    e = np.abs(np.fft.rfft((error - error.mean()) * window)) * scale
+    significant = r > 0.01 * r.max() if r.max() > 0 else np.zeros_like(r, bool)
+    lines = freqs[significant]
+    f_ref = float(lines.max()) if lines.size else 0.0
+    band = freqs > max(1.5 * f_ref, f_ref + 2.0)
+    # harmonics of the reference (distortion by slew limits or saturation) are not a limit cycle
+    width = max(0.5, 2.5 / (n * dt_s))          # the Hann window's main lobe is +-2 bins
+    for f in lines[lines > 0.0]:
+        k = np.round(freqs / f)
+        band &= ~((k >= 2) & (k <= 10) & (np.abs(freqs - k * f) < width))
+    return float(e[band].max()) if band.any() else 0.0
