@@ -1,0 +1,7 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""The ROS 2 nodes: thin rclpy shells over :mod:`pam_actuator.core`.
+
+``hardware_interface`` (driver, loop clock, safety), ``force_controller`` (one per muscle) and
+``allocator``; shared pieces in :mod:`.params` (parameters from the spec), :mod:`.common`
+(QoS, diagnostics, ``main``) and :mod:`.drivers` (the driver protocol and the twin).
+"""

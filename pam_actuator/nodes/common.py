@@ -1,0 +1,149 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""What the three nodes share: QoS per topic class, stamps, diagnostics, ``main``.
+
+QoS (README "ROS 2 nodes" has the table):
+
+* samples (``joint_states``, ``muscle_states``, ``muscle_pressures``, ``stiffness_estimate``,
+  ``twin/*``): reliable, volatile, keep last 10.  Reliable because in lockstep a lost sample
+  stalls the loop until the patience runs out; a depth of 10 rides out a slow subscriber.
+* ``force_references``: reliable, transient local, keep last 1, so that a force controller that
+  matched the allocator a moment late still gets the reference of the first sample.
+* setpoints (``torque_reference``, ``stiffness_reference``) and ``hardware_state``: reliable,
+  transient local, keep last 1: a late joiner gets the last setpoint and the present state.
+* pressure commands: reliable, volatile, keep last 1: only the newest command matters.
+* ``diagnostics``: reliable, volatile, keep last 10 (what diagnostic_aggregator expects).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any, Callable, Iterable
+
+from ..core.params import ParameterError
+
+__all__ = ['qos_sample', 'qos_latched', 'qos_command', 'qos_diagnostics', 'stamp_ns',
+           'to_time_msg', 'all_finite', 'Throttle', 'status', 'run_node']
+
+
+def _qos(depth: int, latched: bool):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                                  else DurabilityPolicy.VOLATILE))
+
+
+def qos_sample():
+    """Sensor samples and everything stamped with them: reliable, volatile, depth 10."""
+    return _qos(10, False)
+
+
+def qos_latched():
+    """Setpoints, force references and the hardware state: reliable, transient local, depth 1."""
+    return _qos(1, True)
+
+
+def qos_command():
+    """Pressure commands: reliable, volatile, depth 1."""
+    return _qos(1, False)
+
+
+def qos_diagnostics():
+    """diagnostics: reliable, volatile, depth 10."""
+    return _qos(10, False)
+
+
+def stamp_ns(stamp) -> int:
+    """A builtin_interfaces/Time as integer nanoseconds (exact, for matching)."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def to_time_msg(ns: int):
+    """Integer nanoseconds as a builtin_interfaces/Time."""
+    from builtin_interfaces.msg import Time
+
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def all_finite(values: Iterable[float]) -> bool:
+    """True if every value is a finite number."""
+    try:
+        return all(math.isfinite(v) for v in values)
+    except TypeError:
+        return False
+
+
+class Throttle:
+    """Let a message through at most once per ``period_s`` of monotonic time."""
+
+    def __init__(self, period_s: float = 1.0) -> None:
+        import time
+
+        self._clock = time.monotonic
+        self.period_s = period_s
+        self._next: dict[str, float] = {}
+
+    def __call__(self, key: str = '') -> bool:
+        """True if ``key`` may be reported now."""
+        now = self._clock()
+        if now >= self._next.get(key, -math.inf):
+            self._next[key] = now + self.period_s
+            return True
+        return False
+
+
+def status(name: str, hardware_id: str, level: int, message: str, values: dict[str, Any]):
+    """One diagnostic_msgs/DiagnosticStatus; values are formatted as text."""
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+    def text(v: Any) -> str:
+        if isinstance(v, float):
+            return f'{v:.6g}'
+        if isinstance(v, bool):
+            return 'true' if v else 'false'
+        return str(v)
+
+    return DiagnosticStatus(level=bytes([level]), name=name, message=message,
+                            hardware_id=hardware_id,
+                            values=[KeyValue(key=k, value=text(v)) for k, v in values.items()])
+
+
+def run_node(prog: str, factory: Callable[..., Any], argv: list[str] | None = None) -> int:
+    """``main`` of a node: validate the command line, spin, shut down cleanly.
+
+    A bad params file or ``-p`` value ends with one line on stderr and exit code 2.  Ctrl-C,
+    SIGTERM and an external shutdown end with exit code 0, after the node's ``close()`` (the
+    hardware interface writes its safe command there).
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from .params import prevalidate_args
+
+    args = list(sys.argv if argv is None else argv)
+    try:
+        prevalidate_args(args)
+    except (ParameterError, OSError) as e:
+        print(f'{prog}: error: {e}', file=sys.stderr)
+        return 2
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = factory(args)
+        rclpy.spin(node)
+    except ParameterError as e:
+        print(f'{prog}: error: {e}', file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    finally:
+        if node is not None:
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -1,0 +1,253 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""``force_controller``: one muscle's force loop (``muscle:=a`` or ``b``, one process each).
+
+Per sample it runs ``core.controllers.ForceController.step`` (the object of the offline loop;
+``controller.type`` picks passivity, eq. 28 and 31, or a baseline) and publishes
+``muscle_<m>/pressure_command`` stamped with the sample's stamp.
+
+Matching (deterministic, no "latest value" races): a sample is answered once its three parts
+with the same stamp are in: ``muscle_states`` (length m, rate m/s, load cell N),
+``muscle_pressures`` (Pa) and ``force_references`` (N, published by the allocator with the
+stamp of the ``joint_states`` sample it answers).  Each stamp is answered at most once and in
+order; parts of older stamps are dropped.  A sample whose stamp is more than
+``sample_timeout_periods`` control periods older than the node clock is stale: not answered
+(the hardware's command watchdog then acts) and reported as ERROR on ``diagnostics``.  In
+lockstep the node clock is the simulated one (``use_sim_time:=true``).
+
+While ``hardware_state`` is not ``enabled`` the controller still answers (so that the hardware
+can see it is alive) but resets its filters after each step: nothing winds up while the valves
+are in the safe state, and enabling starts from rest.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections import OrderedDict
+from typing import Any
+
+from rclpy.node import Node
+
+from ..core.controllers import ForceController
+from ..core.params import SPEC, muscle_keys
+from .. import topics
+from .common import (Throttle, all_finite, qos_command, qos_diagnostics, qos_latched,
+                     qos_sample, run_node, stamp_ns, status)
+from .params import NODE_SPEC, NodeParameters
+
+__all__ = ['ForceControllerNode', 'main', 'parameters_for']
+
+_KEEP = 32          # stamps kept while their parts arrive
+
+
+def parameters_for(muscle: str) -> list[str]:
+    """Parameters of the controller of one muscle."""
+    return (['muscle'] + [n for n in SPEC if n.startswith('controller.')]
+            + ['model.zeta_pa', 'model.friction_smoothing_mps', *muscle_keys('model', muscle),
+               'limits.pressure_max_pa', 'sample_timeout_periods', 'diagnostics_rate_hz'])
+
+
+class ForceControllerNode(Node):
+    """The force controller node of one muscle (see the module docs).
+
+    Parameters
+    ----------
+    node_name : str, optional
+        Default ``force_controller_<muscle>``, resolved by :func:`main`; the class default is
+        ``force_controller``.
+    **node_kwargs
+        Passed to ``rclpy.node.Node``.
+
+    Raises
+    ------
+    ParameterError
+        ``muscle`` missing or not a/b, or any value out of range.
+    """
+
+    def __init__(self, node_name: str = 'force_controller', **node_kwargs: Any) -> None:
+        super().__init__(node_name, **node_kwargs)
+        overrides = getattr(self, '_parameter_overrides', {})
+        raw = overrides['muscle'].value if 'muscle' in overrides else ''
+        self.muscle = NODE_SPEC['muscle'].validate(raw)
+        self.index = 'ab'.index(self.muscle)
+        self.params = NodeParameters(self, parameters_for(self.muscle), apply=self._apply)
+        self.controller = ForceController.from_settings(self.params.settings, self.muscle)
+        self.dt_s = self.controller.dt_s
+
+        from diagnostic_msgs.msg import DiagnosticArray
+        from sensor_msgs.msg import FluidPressure, JointState
+        from std_msgs.msg import String
+
+        self._FluidPressure, self._DiagnosticArray = FluidPressure, DiagnosticArray
+        self.pub_cmd = self.create_publisher(FluidPressure, topics.pressure_command(self.muscle),
+                                             qos_command())
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
+                                              qos_diagnostics())
+        self.create_subscription(JointState, topics.MUSCLE_STATES,
+                                 lambda m: self._on_part(m, 'states'), qos_sample())
+        self.create_subscription(JointState, topics.MUSCLE_PRESSURES,
+                                 lambda m: self._on_part(m, 'pressure'), qos_sample())
+        self.create_subscription(JointState, topics.FORCE_REFERENCES,
+                                 lambda m: self._on_part(m, 'reference'), qos_latched())
+        self.create_subscription(String, topics.HARDWARE_STATE, self._on_state, qos_latched())
+
+        self.hardware_state = 'unknown'
+        self._parts: OrderedDict[int, dict] = OrderedDict()
+        self._answered_ns = -1
+        self._last_sample_ns: int | None = None
+        self.last_output = None
+        self.answered = 0
+        self.stale = 0
+        self._stale_now = False
+        self._saturated = 0
+        self.faults = {'muscle_states': 0, 'muscle_pressures': 0, 'force_references': 0,
+                       'callback': 0}
+        self._throttle = Throttle(1.0)
+        from rclpy.clock import Clock, ClockType
+
+        self.create_timer(1.0 / self.params['diagnostics_rate_hz'], self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f'muscle {self.muscle}, {self.params["controller.type"]} '
+                               f'controller at {self.params["controller.rate_hz"]:g} Hz')
+
+    def _apply(self, changed: dict[str, Any]) -> None:
+        """Rebuild the controller with the new gains (its filters start from rest)."""
+        self.controller = ForceController.from_settings(self.params.settings, self.muscle)
+        self.get_logger().info(f'parameters set: {changed}; controller rebuilt')
+
+    def _on_state(self, msg) -> None:
+        """hardware_state: disabled, enabled or fault."""
+        try:
+            if msg.data in ('disabled', 'enabled', 'fault'):
+                self.hardware_state = msg.data
+        except Exception as e:
+            self._callback_fault('hardware_state', e)
+
+    def _callback_fault(self, where: str, e: Exception) -> None:
+        self.faults['callback'] += 1
+        if self._throttle('callback'):
+            self.get_logger().error(f'{where}: {type(e).__name__}: {e}')
+
+    def _extract(self, msg, part: str):
+        """This muscle's values from one message, or None (refused and counted)."""
+        i = self.index
+        if part == 'states':
+            vals = ((msg.position[i], msg.velocity[i], msg.effort[i])
+                    if len(msg.position) > i and len(msg.velocity) > i and len(msg.effort) > i
+                    else None)
+            key = 'muscle_states'
+        elif part == 'pressure':
+            vals = (msg.effort[i],) if len(msg.effort) > i else None
+            key = 'muscle_pressures'
+        else:
+            vals = (msg.effort[i],) if len(msg.effort) > i else None
+            key = 'force_references'
+        if vals is None or not all_finite(vals):
+            self.faults[key] += 1
+            if self._throttle(key):
+                self.get_logger().warning(f'{key} refused: {vals!r} is not finite or missing')
+            return None
+        return vals
+
+    def _on_part(self, msg, part: str) -> None:
+        """One part of a sample; answer the stamp when its three parts are in."""
+        try:
+            ns = stamp_ns(msg.header.stamp)
+            if ns <= self._answered_ns:
+                return
+            vals = self._extract(msg, part)
+            if vals is None:
+                return
+            entry = self._parts.setdefault(ns, {})
+            entry[part] = vals
+            while len(self._parts) > _KEEP:
+                self._parts.popitem(last=False)
+            if len(entry) == 3:
+                self._answer(ns, entry)
+        except Exception as e:
+            self._callback_fault(part, e)
+
+    def _answer(self, ns: int, entry: dict) -> None:
+        for old in [k for k in self._parts if k <= ns]:
+            del self._parts[old]
+        self._answered_ns = ns
+        self._last_sample_ns = ns
+        age_s = (self.get_clock().now().nanoseconds - ns) * 1e-9
+        limit_s = self.params['sample_timeout_periods'] * self.dt_s
+        if age_s > limit_s:
+            self.stale += 1
+            self._stale_now = True
+            if self._throttle('stale'):
+                self.get_logger().error(
+                    f'sample {age_s * 1e3:.4g} ms old by the node clock (limit {limit_s * 1e3:.4g}'
+                    ' ms): not answered'
+                    + ('; in lockstep run with use_sim_time:=true' if age_s > 3600 else ''))
+            return
+        self._stale_now = False
+        length, rate, force = entry['states']
+        out = self.controller.step(entry['reference'][0], force, entry['pressure'][0], length,
+                                   rate)
+        if self.hardware_state != 'enabled':
+            self.controller.reset()
+        cmd = out.pressure_cmd_pa
+        if not (math.isfinite(cmd) and 0.0 <= cmd <= self.params['limits.pressure_max_pa']):
+            self.controller.reset()                       # cannot happen; never send it
+            return
+        self.last_output = out
+        self._saturated += bool(out.saturated)
+        msg = self._FluidPressure()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+        msg.fluid_pressure = cmd
+        msg.variance = 0.0
+        self.pub_cmd.publish(msg)
+        self.answered += 1
+
+    def _publish_diagnostics(self) -> None:
+        """Commands, saturation, staleness, fault counters."""
+        try:
+            now = self.get_clock().now().nanoseconds
+            limit_s = self.params['sample_timeout_periods'] * self.dt_s
+            age = None if self._last_sample_ns is None else (now - self._last_sample_ns) * 1e-9
+            stale = self._stale_now or (age is not None and age > limit_s
+                                        and self.hardware_state == 'enabled')
+            o = self.last_output
+            values = {'muscle': self.muscle, 'type': self.params['controller.type'],
+                      'hardware_state': self.hardware_state, 'answered': self.answered,
+                      'stale_samples': self.stale,
+                      'sample_age_ms': 'none' if age is None else age * 1e3,
+                      'sample_timeout_ms': limit_s * 1e3,
+                      'pressure_command_pa': o.pressure_cmd_pa if o else 'none',
+                      'force_error_n': o.force_error_n if o else 'none',
+                      'saturated_samples': self._saturated,
+                      **{f'faults_{k}': v for k, v in self.faults.items()}}
+            level = 2 if stale else 1 if self._saturated else 0
+            message = 'samples stale' if stale else 'saturated' if self._saturated else 'ok'
+            self._saturated = 0
+            msg = self._DiagnosticArray()
+            msg.header.stamp = self.get_clock().now().to_msg()
+            msg.status = [status(f'{self.get_name()}: force controller {self.muscle}',
+                                 self.get_namespace(), level, message, values)]
+            self.pub_diag.publish(msg)
+        except Exception as e:
+            self._callback_fault('diagnostics', e)
+
+
+def _node_name(args: list[str]) -> str:
+    """``force_controller_<m>`` from ``-p muscle:=<m>``, unless ``__node`` is remapped."""
+    muscle = None
+    for i, arg in enumerate(args):
+        if '__node:=' in arg or '__name:=' in arg:
+            return 'force_controller'
+        if arg in ('-p', '--param') and i + 1 < len(args) and args[i + 1].startswith('muscle:='):
+            muscle = args[i + 1].split(':=', 1)[1].strip()
+    return f'force_controller_{muscle}' if muscle in ('a', 'b') else 'force_controller'
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console script ``force_controller``."""
+    return run_node('force_controller',
+                    lambda args: ForceControllerNode(_node_name(args)), argv)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

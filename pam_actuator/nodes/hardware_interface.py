@@ -1,0 +1,609 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""``hardware_interface``: the loop's clock, the driver's owner and the valves' last guard.
+
+Each control period (one *tick*) it writes the valve commands through the driver, reads the
+sensors and publishes the sample (``joint_states``, ``muscle_states``, ``muscle_pressures``,
+twin only ``twin/truth`` and ``twin/stiffness_true``), stamped with the sample's time.  The
+force controllers answer each sample with a pressure command stamped with that sample's
+stamp; the next tick writes the newest answers.
+
+* Real time (default): a timer at ``controller.rate_hz`` ticks; a late answer means the
+  previous command is written once more.
+* Lockstep (``lockstep:=true`` or ``use_sim_time:=true``; simulated driver only): the stamp is
+  the twin's time, published on ``/clock`` before each sample, and the next tick happens as
+  soon as both answers to the present sample are in (or after ``lockstep_patience_s`` of wall
+  time, when the command watchdog then counts the missing answers).  While not enabled the
+  ticks are paced at the real-time rate.
+
+State machine (explicit, in place of a lifecycle node; published on ``hardware_state``):
+``disabled`` (the start: valves in the safe state) -> ``enabled`` by the ``enable`` service
+(refused unless both force controllers answer) or ``auto_enable`` (twin only) -> ``fault`` on
+``emergency_stop`` (Trigger service or Bool topic), a command timeout, a non-finite reading
+or command, or a driver error.  ``fault`` latches until ``reset`` or ``enable false``.  Outside
+``enabled`` the command is the safe state (``safe_state``: vent, hold or cocontract), entered
+at the next tick, i.e. within one control period, and written through the driver on
+shutdown too (SIGINT/SIGTERM end with the safe command written last, exit code 0).
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+from collections import deque
+from typing import Any
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from ..core.filters import Differentiator
+from ..core.geometry import Geometry
+from ..core.params import SPEC, ParameterError
+from .. import topics
+from .common import (Throttle, all_finite, qos_command, qos_diagnostics, qos_latched,
+                     qos_sample, run_node, stamp_ns, status, to_time_msg)
+from .drivers import load_driver
+from .params import NodeParameters
+
+__all__ = ['HardwareInterface', 'main', 'PARAMETERS', 'DISABLED', 'ENABLED', 'FAULT']
+
+DISABLED, ENABLED, FAULT = 'disabled', 'enabled', 'fault'
+
+#: Parameters of this node (the twin's are read-only here: the twin is built once).
+PARAMETERS = ([n for n in SPEC if n.startswith(('geometry.', 'limits.', 'twin.'))]
+              + ['controller.rate_hz', 'controller.rate_filter_s', 'driver', 'driver_config',
+                 'lockstep', 'lockstep_patience_s', 'auto_enable', 'safe_state', 'safe_ramp_s',
+                 'safe_cocontract_pa', 'enable_ramp_s', 'command_timeout_periods',
+                 'diagnostics_rate_hz'])
+_READ_ONLY = [n for n in SPEC if n.startswith('twin.')] + ['controller.rate_filter_s']
+
+
+class HardwareInterface(Node):
+    """The hardware interface node (see the module docs).
+
+    Parameters
+    ----------
+    node_name : str
+    **node_kwargs
+        Passed to ``rclpy.node.Node`` (``context``, ``namespace``, ``cli_args``, ...).
+
+    Raises
+    ------
+    ParameterError
+        A parameter is out of range, or the driver cannot start, or lockstep/auto_enable is
+        asked of a real driver.
+    """
+
+    def __init__(self, node_name: str = 'hardware_interface', **node_kwargs: Any) -> None:
+        super().__init__(node_name, **node_kwargs)
+        self.params = NodeParameters(self, PARAMETERS, apply=self._apply, read_only=_READ_ONLY)
+        p = self.params
+        settings = p.settings
+        self.dt_s = 1.0 / p['controller.rate_hz']
+        self._dt_ns = int(round(self.dt_s * 1e9))
+        self.lockstep = bool(p['lockstep'] or self.get_parameter('use_sim_time').value)
+        self.driver = load_driver(p['driver'], settings, p['driver_config'])
+        simulated = bool(getattr(self.driver, 'simulated', False))
+        if self.lockstep and not simulated:
+            raise ParameterError(f'lockstep = true: needs a simulated driver (driver = '
+                                 f'{p["driver"]!r} is real I/O)')
+        if p['auto_enable'] and not simulated:
+            raise ParameterError(f'auto_enable = true: allowed with a simulated driver only '
+                                 f'(driver = {p["driver"]!r}); enable real I/O explicitly')
+        self.geometry = Geometry.from_settings(settings)
+        self.velocity = Differentiator(p['controller.rate_filter_s'], self.dt_s)
+
+        from rosgraph_msgs.msg import Clock as ClockMsg
+        from sensor_msgs.msg import FluidPressure, JointState
+        from std_msgs.msg import Bool, Float64, String
+        from std_srvs.srv import SetBool, Trigger
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self._JointState, self._Float64, self._String = JointState, Float64, String
+        self._ClockMsg, self._DiagnosticArray = ClockMsg, DiagnosticArray
+        self.pub_joint = self.create_publisher(JointState, topics.JOINT_STATES, qos_sample())
+        self.pub_muscles = self.create_publisher(JointState, topics.MUSCLE_STATES, qos_sample())
+        self.pub_pressures = self.create_publisher(JointState, topics.MUSCLE_PRESSURES,
+                                                   qos_sample())
+        self._has_truth = simulated and hasattr(self.driver, 'truth')
+        if self._has_truth:
+            self.pub_truth = self.create_publisher(JointState, topics.TWIN_TRUTH, qos_sample())
+            self.pub_k_true = self.create_publisher(Float64, topics.TWIN_STIFFNESS_TRUE,
+                                                    qos_sample())
+        self.pub_clock = (self.create_publisher(ClockMsg, '/clock', qos_sample())
+                          if self.lockstep else None)
+        self.pub_state = self.create_publisher(String, topics.HARDWARE_STATE, qos_latched())
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
+                                              qos_diagnostics())
+        self.sub_cmd = [
+            self.create_subscription(FluidPressure, topics.pressure_command(m),
+                                     lambda msg, i=i: self._on_command(msg, i), qos_command())
+            for i, m in enumerate('ab')]
+        self.create_subscription(Bool, topics.EMERGENCY_STOP, self._on_estop_topic, 10)
+        self.create_service(SetBool, 'enable', self._srv_enable)
+        self.create_service(Trigger, 'emergency_stop', self._srv_estop)
+        self.create_service(Trigger, 'reset', self._srv_reset)
+
+        self.state = DISABLED
+        self.fault_reason = ''
+        self._auto_pending = bool(p['auto_enable'])
+        self._cmd: list[tuple[int, float] | None] = [None, None]
+        self._sample_ns: int | None = None
+        self._measurement = None
+        self._theta_rate = 0.0
+        self._last_written = (0.0, 0.0)
+        self._safe_entry_ns = 0
+        self._safe_mode = p['safe_state']
+        self._safe_from = (0.0, 0.0)
+        self._enable_ns = 0
+        self._enable_from = (0.0, 0.0)
+        self._closed = False
+        self._waiting_since = time.monotonic()
+        self._patience_out = False
+        self._started = False
+        self._start_wall = time.monotonic()
+        #: Every driver write: (sample stamp ns, P_a Pa, P_b Pa, state); tests and diagnostics.
+        self.written: deque = deque(maxlen=200_000)
+        self.faults = {'command_a': 0, 'command_b': 0, 'sensor': 0, 'emergency_stop': 0,
+                       'driver': 0, 'callback': 0}
+        self._throttle = Throttle(1.0)
+        self._ticks = 0
+        self._last_tick_wall = None
+        self._overruns = 0
+        self._max_period_s = 0.0
+        self._compute_s = 0.0
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(self.dt_s, self._on_timer, clock=steady)
+        self.create_timer(1.0 / p['diagnostics_rate_hz'], self._publish_diagnostics,
+                          clock=steady)
+        self._publish_state()
+        self.get_logger().info(
+            f'driver {p["driver"]}, {"lockstep" if self.lockstep else "real time"} at '
+            f'{p["controller.rate_hz"]:g} Hz, starts {DISABLED}; limits: {self._limits_text()}')
+
+    # -- parameters -----------------------------------------------------------------------
+    def _apply(self, changed: dict[str, Any]) -> None:
+        """Runtime changes: the safe-state mode and the limits take effect at the next tick."""
+        if 'safe_state' in changed and self.state != ENABLED:
+            self._enter_safe(self.state, self.fault_reason)
+        self.get_logger().info(f'parameters set: {changed}; limits: {self._limits_text()}')
+
+    def _limits_text(self) -> str:
+        p = self.params
+        return (f'pressure [0, {p["limits.pressure_max_pa"]:g}] Pa, torque +-'
+                f'{p["limits.torque_max_nm"]:g} N m, stiffness '
+                f'[{p["limits.stiffness_min_nm_per_rad"]:g}, '
+                f'{p["limits.stiffness_max_nm_per_rad"]:g}] N m/rad, force >= '
+                f'{p["limits.force_min_n"]:g} N, command timeout {p["command_timeout_periods"]} '
+                f'periods, safe state {p["safe_state"]}')
+
+    # -- state machine --------------------------------------------------------------------
+    def _publish_state(self) -> None:
+        self.pub_state.publish(self._String(data=self.state))
+
+    def _enter_safe(self, state: str, reason: str = '') -> None:
+        """Go to ``state`` (disabled or fault); the next tick writes the safe command."""
+        was = self.state
+        self.state = state
+        self.fault_reason = reason if state == FAULT else ''
+        self._safe_mode = self.params['safe_state']
+        self._safe_entry_ns = self._sample_ns or 0
+        if self._safe_mode == 'hold' and self._measurement is not None:
+            m = self._measurement
+            self._safe_from = self._clamp(m.pressure_a_pa, m.pressure_b_pa)
+        else:
+            self._safe_from = self._last_written
+        if was != state:
+            self._publish_state()
+            log = self.get_logger().error if state == FAULT else self.get_logger().info
+            log(f'{was} -> {state}' + (f': {reason}' if reason else ''))
+
+    def _fresh(self, i: int) -> bool:
+        c = self._cmd[i]
+        if c is None or self._sample_ns is None:
+            return False
+        limit = self.params['command_timeout_periods'] * self._dt_ns
+        return self._sample_ns - c[0] < limit - self._dt_ns // 2
+
+    def enable(self) -> tuple[bool, str]:
+        """Enable (both answers must be fresh; a latched fault must be reset first)."""
+        if self.state == FAULT:
+            return False, f'latched fault ({self.fault_reason}): call reset or enable false first'
+        if self.state == ENABLED:
+            return True, 'already enabled'
+        stale = [m for i, m in enumerate('ab') if not self._fresh(i)]
+        if stale:
+            return False, ('no fresh pressure command from the force controller of muscle '
+                           + ' and '.join(stale) + ': is it running?')
+        self.state = ENABLED
+        self.fault_reason = ''
+        self._enable_ns = self._sample_ns or 0
+        m = self._measurement
+        self._enable_from = (self._clamp(m.pressure_a_pa, m.pressure_b_pa) if m is not None
+                             else self._last_written)
+        self._auto_pending = False
+        self._publish_state()
+        self.get_logger().info(f'{DISABLED} -> {ENABLED}')
+        return True, 'enabled'
+
+    def disable(self) -> tuple[bool, str]:
+        """Disable; also clears a latched fault."""
+        self._enter_safe(DISABLED)
+        return True, 'disabled'
+
+    def emergency_stop(self, source: str) -> tuple[bool, str]:
+        """Enter the safe state at the next tick and latch."""
+        self.faults['emergency_stop'] += 1
+        self._auto_pending = False
+        self._enter_safe(FAULT, f'emergency stop ({source})')
+        return True, 'safe state, latched until reset'
+
+    def reset(self) -> tuple[bool, str]:
+        """Clear a latched fault (to disabled)."""
+        if self.state != FAULT:
+            return True, f'no fault to reset ({self.state})'
+        self._enter_safe(DISABLED)
+        return True, 'fault cleared; disabled'
+
+    def _srv_enable(self, request, response):
+        """std_srvs/SetBool ``enable``."""
+        try:
+            response.success, response.message = (self.enable() if request.data
+                                                  else self.disable())
+        except Exception as e:
+            self._callback_fault('enable', e)
+            response.success, response.message = False, f'error: {e}'
+        return response
+
+    def _srv_estop(self, request, response):
+        """std_srvs/Trigger ``emergency_stop``."""
+        try:
+            response.success, response.message = self.emergency_stop('service')
+        except Exception as e:
+            self._callback_fault('emergency_stop', e)
+            response.success, response.message = False, f'error: {e}'
+        return response
+
+    def _srv_reset(self, request, response):
+        """std_srvs/Trigger ``reset``."""
+        try:
+            response.success, response.message = self.reset()
+        except Exception as e:
+            self._callback_fault('reset', e)
+            response.success, response.message = False, f'error: {e}'
+        return response
+
+    def _on_estop_topic(self, msg) -> None:
+        """std_msgs/Bool ``emergency_stop``: true stops (false is ignored; use reset)."""
+        try:
+            if msg.data:
+                self.emergency_stop('topic')
+        except Exception as e:
+            self._callback_fault('emergency_stop topic', e)
+
+    def _callback_fault(self, where: str, e: Exception) -> None:
+        self.faults['callback'] += 1
+        if self._throttle('callback'):
+            self.get_logger().error(f'{where}: {type(e).__name__}: {e}')
+
+    # -- commands -------------------------------------------------------------------------
+    def _on_command(self, msg, i: int) -> None:
+        """A force controller's pressure command (Pa), stamped with the sample it answers."""
+        try:
+            pressure = msg.fluid_pressure
+            ns = stamp_ns(msg.header.stamp)
+            pmax = self.params['limits.pressure_max_pa']
+            key = f'command_{"ab"[i]}'
+            if not (math.isfinite(pressure) and 0.0 <= pressure <= pmax * (1 + 1e-12)):
+                self.faults[key] += 1
+                if self._throttle(key):
+                    self.get_logger().warning(f'{key} = {pressure!r} Pa refused: must be '
+                                              f'finite within [0, {pmax:g}] Pa')
+                return
+            if self._sample_ns is not None and ns > self._sample_ns:
+                self.faults[key] += 1
+                if self._throttle(key + 'stamp'):
+                    self.get_logger().warning(f'{key} stamped {ns} ns refused: newer than the '
+                                              f'newest sample ({self._sample_ns} ns)')
+                return
+            old = self._cmd[i]
+            if old is not None and ns < old[0]:
+                return                                         # an older answer, overtaken
+            self._cmd[i] = (ns, pressure)
+            if self.lockstep and self._answered() and (self.state == ENABLED
+                                                       or self._auto_pending):
+                if self._auto_pending:
+                    self.enable()
+                self._patience_out = False
+                self._tick()
+        except Exception as e:
+            self._callback_fault('pressure command', e)
+
+    def _answered(self) -> bool:
+        """Both commands answer the newest sample."""
+        s = self._sample_ns
+        return (s is not None and self._cmd[0] is not None and self._cmd[1] is not None
+                and self._cmd[0][0] == s and self._cmd[1][0] == s)
+
+    # -- the loop -------------------------------------------------------------------------
+    def _on_timer(self) -> None:
+        """Real time: every tick.  Lockstep: paced ticks when not enabled, and patience."""
+        try:
+            if not self.lockstep:
+                self._tick()
+                return
+            if not self._started:
+                if self._graph_ready() or (time.monotonic() - self._start_wall
+                                           > self.params['lockstep_patience_s']):
+                    self._started = True
+                    self._tick()
+                return
+            if self.state == ENABLED or self._auto_pending:
+                if self._answered():
+                    return                                     # the answer ticks at once
+                if (self._patience_out or time.monotonic() - self._waiting_since
+                        > self.params['lockstep_patience_s']):
+                    self._patience_out = True
+                    self._tick()
+                return
+            self._tick()
+        except Exception as e:
+            self._callback_fault('timer', e)
+
+    def _graph_ready(self) -> bool:
+        """Lockstep start: the suite's nodes see the samples and answer on both commands."""
+        return (self.pub_joint.get_subscription_count() >= 1
+                and self.pub_muscles.get_subscription_count() >= 2
+                and self.pub_pressures.get_subscription_count() >= 1
+                and all(self.count_publishers(s.topic_name) >= 1 for s in self.sub_cmd))
+
+    def _tick(self) -> None:
+        """Write the commands for the newest sample, then read and publish the next one."""
+        t0 = time.monotonic()
+        if self._last_tick_wall is not None:
+            period = t0 - self._last_tick_wall
+            self._max_period_s = max(self._max_period_s, period)
+            if not self.lockstep and period > 1.5 * self.dt_s:
+                self._overruns += 1
+        self._last_tick_wall = t0
+        try:
+            if self._auto_pending and not self.lockstep and self._fresh(0) and self._fresh(1):
+                self.enable()
+            if self.state == ENABLED:
+                late = [m for i, m in enumerate('ab') if not self._fresh(i)]
+                if late:
+                    self._enter_safe(FAULT, self._timeout_text(late))
+            if self.state == ENABLED:
+                pa, pb = self._enabled_command()
+            else:
+                pa, pb = self._safe_command()
+            self._write(pa, pb)
+            self._read_and_publish()
+        except Exception as e:
+            self._callback_fault('tick', e)
+            if self.state != FAULT:
+                self._enter_safe(FAULT, f'internal error: {e}')
+        self._ticks += 1
+        self._waiting_since = time.monotonic()
+        self._compute_s = max(self._compute_s, self._waiting_since - t0)
+
+    def _timeout_text(self, late: list[str]) -> str:
+        parts = []
+        for m in late:
+            c = self._cmd['ab'.index(m)]
+            age = 'none received' if c is None else f'{(self._sample_ns - c[0]) * 1e-6:.3g} ms old'
+            parts.append(f'muscle {m} {age}')
+        limit_ms = self.params['command_timeout_periods'] * self.dt_s * 1e3
+        return f'command timeout: {", ".join(parts)} (limit {limit_ms:.3g} ms)'
+
+    def _enabled_command(self) -> tuple[float, float]:
+        """The newest commands, blended in from the measured pressures after enable."""
+        pa, pb = self._cmd[0][1], self._cmd[1][1]
+        ramp = self.params['enable_ramp_s']
+        now = self._sample_ns or 0
+        if ramp > 0.0:
+            w = (now - self._enable_ns) * 1e-9 / ramp
+            if w < 1.0:
+                w = max(w, 0.0)
+                fa, fb = self._enable_from
+                pa, pb = fa + w * (pa - fa), fb + w * (pb - fb)
+        return pa, pb
+
+    def _safe_command(self) -> tuple[float, float]:
+        """The safe state at the present sample: vent, hold or cocontract (with its ramp)."""
+        mode = self._safe_mode
+        if mode == 'hold':
+            return self._safe_from
+        target = 0.0 if mode == 'vent' else self.params['safe_cocontract_pa']
+        ramp = self.params['safe_ramp_s']
+        t = ((self._sample_ns or 0) - self._safe_entry_ns) * 1e-9
+        w = 1.0 if ramp <= 0.0 else min(max(t / ramp, 0.0), 1.0)
+        fa, fb = self._safe_from
+        return fa + w * (target - fa), fb + w * (target - fb)
+
+    def _clamp(self, pa: float, pb: float) -> tuple[float, float]:
+        pmax = self.params['limits.pressure_max_pa']
+        return (min(max(pa, 0.0), pmax) if math.isfinite(pa) else 0.0,
+                min(max(pb, 0.0), pmax) if math.isfinite(pb) else 0.0)
+
+    def _write(self, pa: float, pb: float) -> None:
+        """The one place that writes the valves: finite, within [0, P_max], or the safe state."""
+        if not (math.isfinite(pa) and math.isfinite(pb)):
+            self._enter_safe(FAULT, f'non-finite command ({pa!r}, {pb!r})')
+            pa, pb = self._safe_command()
+        pa, pb = self._clamp(pa, pb)
+        try:
+            self.driver.write(pa, pb)
+        except Exception as e:
+            self.faults['driver'] += 1
+            self._enter_safe(FAULT, f'driver write failed: {e}')
+            self._safe_write(*self._clamp(*self._safe_command()))
+            return
+        self._last_written = (pa, pb)
+        self.written.append((self._sample_ns, pa, pb, self.state))
+
+    def _safe_write(self, pa: float, pb: float) -> None:
+        try:
+            self.driver.safe_write(pa, pb)
+            self._last_written = (pa, pb)
+            self.written.append((self._sample_ns, pa, pb, 'shutdown'))
+        except Exception as e:
+            self.faults['driver'] += 1
+            self.get_logger().error(f'driver safe_write failed: {e}')
+
+    def _read_and_publish(self) -> None:
+        m = self.driver.read()
+        if self.lockstep:
+            ns = int(round(m.time_s * 1e9))
+        else:
+            ns = self.get_clock().now().nanoseconds
+        if self._sample_ns is not None and ns <= self._sample_ns:
+            ns = self._sample_ns + 1                         # stamps must identify samples
+        if not all_finite(m):
+            self.faults['sensor'] += 1
+            if self.state != FAULT:
+                self._enter_safe(FAULT, f'sensor: non-finite reading {tuple(m)}')
+        theta = m.theta_rad
+        if math.isfinite(theta):
+            self._theta_rate = self.velocity.step(theta)
+        rate = self._theta_rate
+        la, lb = self.geometry.lengths(theta)
+        ra, rb = self.geometry.rates(rate)
+        stamp = to_time_msg(ns)
+        self._sample_ns = ns
+        self._measurement = m
+        if self.pub_clock is not None:
+            self.pub_clock.publish(self._ClockMsg(clock=stamp))
+        js = self._JointState()
+        js.header.stamp = stamp
+        js.header.frame_id = ''
+        names = list(topics.MUSCLE_NAMES)
+        js.name = names
+        js.position = [la, lb]
+        js.velocity = [ra, rb]
+        js.effort = [m.force_a_n, m.force_b_n]
+        self.pub_muscles.publish(js)
+        jp = self._JointState()
+        jp.header.stamp = stamp
+        jp.name = names
+        jp.effort = [m.pressure_a_pa, m.pressure_b_pa]
+        self.pub_pressures.publish(jp)
+        jj = self._JointState()
+        jj.header.stamp = stamp
+        jj.name = [topics.JOINT_NAME]
+        jj.position = [theta]
+        jj.velocity = [rate]
+        jj.effort = [self.geometry.torque(m.force_a_n, m.force_b_n)]
+        self.pub_joint.publish(jj)
+        if self._has_truth:
+            t = self.driver.truth()
+            tla, tlb = self.geometry.lengths(t.theta_rad)
+            tra, trb = self.geometry.rates(t.theta_rate_rad_s)
+            jt = self._JointState()
+            jt.header.stamp = stamp
+            jt.name = [topics.JOINT_NAME, *names]
+            jt.position = [t.theta_rad, tla, tlb]
+            jt.velocity = [t.theta_rate_rad_s, tra, trb]
+            jt.effort = [t.torque_nm, t.force_a_n, t.force_b_n]
+            self.pub_truth.publish(jt)
+            self.pub_k_true.publish(self._Float64(data=t.stiffness_nm_per_rad))
+
+    # -- diagnostics ----------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        """State, fault, command ages, deadline figures, limits, fault counters."""
+        try:
+            p = self.params
+            level = {ENABLED: 0, DISABLED: 1, FAULT: 2}[self.state]
+            ages = {}
+            for i, m in enumerate('ab'):
+                c = self._cmd[i]
+                ages[f'command_{m}_age_ms'] = ('none' if c is None or self._sample_ns is None
+                                               else (self._sample_ns - c[0]) * 1e-6)
+            values = {'state': self.state, 'fault': self.fault_reason, 'driver': p['driver'],
+                      'mode': 'lockstep' if self.lockstep else 'real time',
+                      'rate_hz': p['controller.rate_hz'], 'safe_state': p['safe_state'],
+                      **ages,
+                      'command_timeout_ms': p['command_timeout_periods'] * self.dt_s * 1e3,
+                      'ticks': self._ticks, 'overruns': self._overruns,
+                      'max_period_ms': self._max_period_s * 1e3,
+                      'max_tick_compute_ms': self._compute_s * 1e3,
+                      'written_pressure_a_pa': self._last_written[0],
+                      'written_pressure_b_pa': self._last_written[1],
+                      'limit_pressure_max_pa': p['limits.pressure_max_pa'],
+                      'limit_torque_max_nm': p['limits.torque_max_nm'],
+                      'limit_stiffness_min_nm_per_rad': p['limits.stiffness_min_nm_per_rad'],
+                      'limit_stiffness_max_nm_per_rad': p['limits.stiffness_max_nm_per_rad'],
+                      'limit_force_min_n': p['limits.force_min_n'],
+                      **{f'faults_{k}': v for k, v in self.faults.items()}}
+            self._max_period_s = 0.0
+            self._compute_s = 0.0
+            msg = self._DiagnosticArray()
+            msg.header.stamp = self.get_clock().now().to_msg()
+            message = self.state + (f': {self.fault_reason}' if self.fault_reason else '')
+            msg.status = [status(f'{self.get_name()}: hardware', self.get_namespace(), level,
+                                 message, values)]
+            self.pub_diag.publish(msg)
+        except Exception as e:
+            self._callback_fault('diagnostics', e)
+
+    # -- shutdown -------------------------------------------------------------------------
+    def close(self) -> None:
+        """Ramp into the safe state through the driver and close it; the safe command is the
+        last write.  Runs without ROS (after shutdown) and ignores SIGINT/SIGTERM meanwhile."""
+        if self._closed:
+            return
+        self._closed = True
+        old = {}
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                old[sig] = signal.signal(sig, signal.SIG_IGN)
+            except (ValueError, OSError):                     # not the main thread
+                pass
+        try:
+            if self.state != FAULT:
+                self.state, self.fault_reason = FAULT, 'shutdown'
+                self._safe_mode = self.params['safe_state']
+                self._safe_entry_ns = self._sample_ns or 0
+                m = self._measurement
+                self._safe_from = (self._clamp(m.pressure_a_pa, m.pressure_b_pa)
+                                   if self._safe_mode == 'hold' and m is not None
+                                   else self._last_written)
+            ramp = 0.0 if self._safe_mode == 'hold' else self.params['safe_ramp_s']
+            steps = int(math.ceil(ramp / self.dt_s))
+            start = self._sample_ns or 0
+            final = self._clamp(*self._safe_final())
+            for k in range(steps):
+                self._sample_ns = start + (k + 1) * self._dt_ns
+                pa, pb = self._clamp(*self._safe_command())
+                self._safe_write(pa, pb)
+                if not self.lockstep:
+                    time.sleep(self.dt_s)
+            self._safe_write(*final)
+            try:
+                self.driver.close()
+            except Exception as e:
+                self.get_logger().error(f'driver close failed: {e}')
+        finally:
+            for sig, handler in old.items():
+                try:
+                    signal.signal(sig, handler)
+                except (ValueError, OSError, TypeError):
+                    pass
+
+    def _safe_final(self) -> tuple[float, float]:
+        mode = self._safe_mode
+        if mode == 'hold':
+            return self._safe_from
+        target = 0.0 if mode == 'vent' else self.params['safe_cocontract_pa']
+        return target, target
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console script ``hardware_interface``."""
+    return run_node('hardware_interface', lambda args: HardwareInterface(), argv)
+
+
+if __name__ == '__main__':
+    import sys
+
+    sys.exit(main())
