@@ -86,6 +86,7 @@
       model_tolerance_rel: 0.1
       pressure_deficit_pa: 100000.0
       pressure_deficit_samples: 20
+      valve_slew_pa_per_s: 4000000.0
       valve_watchdog_s: 0.02
       inject: ''
     twin:

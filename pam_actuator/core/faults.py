@@ -47,8 +47,9 @@ model              ``|mean(F_meas - F_model(P, L, L'))|`` over                 `
                    model_tolerance_rel * mean(|F_model|)`` (eq. 1)             disagreement is
                                                                                above 2x tolerance
 pressure_deficit   the measured pressure stays more than ``pressure_deficit_   ``pressure_deficit_
-                   pa`` below the valve model's (eq. 21) answer to the         samples``
-                   commands for ``pressure_deficit_samples`` samples
+                   pa`` below the valve model's (eq. 21, slew-limited)         samples``
+                   answer to the commands for ``pressure_deficit_samples``
+                   samples
 =================  ==========================================================  =================
 
 The angle is not checked for being frozen: a locked or resting joint legitimately reads the
@@ -407,6 +408,8 @@ class DetectorConfig:
         Consecutive samples of shortfall that make a deficit (0: check off).
     valve_time_constant_s : float >= 0
         epsilon of eq. (21) in the valve model, s.
+    valve_slew_pa_per_s : float > 0
+        The valve's rated pressure slew rate, which bounds the valve model's rate, Pa/s.
     rate_filter_s : float >= 0
         Time constant of the filtered differentiator for theta', s.
     """
@@ -425,6 +428,7 @@ class DetectorConfig:
     pressure_deficit_pa: float = 1.0e5
     pressure_deficit_samples: int = 20
     valve_time_constant_s: float = 0.04
+    valve_slew_pa_per_s: float = 4.0e6
     rate_filter_s: float = 0.005
 
     def __post_init__(self) -> None:
@@ -455,6 +459,7 @@ class DetectorConfig:
                    pressure_deficit_pa=f['pressure_deficit_pa'],
                    pressure_deficit_samples=f['pressure_deficit_samples'],
                    valve_time_constant_s=settings['controller.valve_time_constant_s'],
+                   valve_slew_pa_per_s=f['valve_slew_pa_per_s'],
                    rate_filter_s=settings['controller.rate_filter_s'])
 
     def latency_cycles(self, check: str) -> int:
@@ -618,7 +623,8 @@ class FaultDetector:
                     self._report(new, 'frozen', ch, t,
                                  f'{ch} = {values[ch]:.6g} has not changed by more than '
                                  f'{counter.tol:g} for {c.frozen_samples} samples')
-        if finite['angle']:
+        if finite['angle'] and abs(theta - self.geometry.theta0_rad) <= c.angle_max_rad:
+            # the model (eq. 1, 3) is evaluated only where the angle is plausible
             lengths = self.geometry.lengths(theta)
             rates = self.geometry.rates(theta_rate)
             cmds = (pressure_cmd_a_pa, pressure_cmd_b_pa)
@@ -635,9 +641,10 @@ class FaultDetector:
     def _check_model(self, new, i, m, t, p, f, length, rate) -> None:
         c = self.config
         # eq. (1); a cable cannot push, so a load cell never reads what a negative F_model says
-        f_model = max(self.models[i].force(p, length, rate), 0.0)
-        if not math.isfinite(f_model):
-            return
+        f_model = self.models[i].force(p, length, rate)
+        if not (isinstance(f_model, float) and math.isfinite(f_model)):
+            return                     # outside the model's domain (e.g. L <= 0): no verdict
+        f_model = max(f_model, 0.0)
         window = self._mean[i]
         if not window.step(f - f_model, abs(f_model)):
             return
@@ -654,8 +661,11 @@ class FaultDetector:
         if expected != expected:
             expected = p
         if math.isfinite(cmd):
-            # eq. (21) over the period just ended, from the command that was in force
-            expected += (cmd - expected) * self._alpha
+            # eq. (21) over the period just ended, from the command that was in force, at no
+            # more than the valve's rated slew (a large step is slew-limited, not first-order)
+            dp = (cmd - expected) * self._alpha
+            slew = c.valve_slew_pa_per_s * c.dt_s
+            expected += slew if dp > slew else -slew if dp < -slew else dp
         self._p_expected[i] = expected
         if expected - p > c.pressure_deficit_pa:
             self._deficit_count[i] += 1

@@ -245,6 +245,9 @@ def _build_spec() -> dict[str, ParamSpec]:
         ParamSpec('faults.pressure_deficit_samples', 20, 'samples',
                   'consecutive samples of pressure shortfall that make a supply fault '
                   '(0: check off)', 0, 1000000),
+        ParamSpec('faults.valve_slew_pa_per_s', 4.0e6, 'Pa/s',
+                  'rated pressure slew of the valves: bounds the rate of the valve model',
+                  0.0, 1e9, lo_open=True),
         ParamSpec('faults.valve_watchdog_s', 0.02, 's',
                   'twin only: the valve firmware vents if no fresh command for this long '
                   '(0: no watchdog)', 0.0, 10.0),
