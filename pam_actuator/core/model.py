@@ -186,13 +186,15 @@ class MuscleModel:
         if not (math.isfinite(self.zeta_pa) and self.zeta_pa > 0.0):
             raise ValueError(f'zeta_pa = {self.zeta_pa!r}: must be > 0 (Pa)')
         p = self.params
-        # Precomputed coefficients for Horner evaluation in the hot path.
-        object.__setattr__(self, '_c', (
+        # Precomputed coefficients for Horner evaluation in the hot path, as plain floats:
+        # constants drawn with numpy arrive as numpy.float64, whose arithmetic is several times
+        # slower than a float's (the same IEEE operations, so the same results).
+        object.__setattr__(self, '_c', tuple(float(x) for x in (
             p.mu0, p.mu1, p.mu2,
             p.eta0, p.eta1, p.eta2, p.eta3, p.eta4, p.eta5,
             p.lambda0, p.lambda1, p.lambda2, p.lambda3, 1.0 / p.lambda4,
             p.v0, p.v1, p.v2, p.v3,
-        ))
+        )))
 
     # -- length terms -----------------------------------------------------------------------
     def beta(self, length_m: float) -> float:
@@ -249,7 +251,8 @@ class MuscleModel:
         The control loop needs most of these at the same (L, L') every period; one call with
         plain-float locals costs about as much as two of the single-term methods.
         """
-        c = self._c
+        (c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11, c12, c13,
+         c14, c15, c16, c17) = self._c
         x = length_m
         v = rate_mps
         sv = 1.0 if v > 0.0 else -1.0 if v < 0.0 else 0.0
@@ -259,18 +262,16 @@ class MuscleModel:
             ds = (1.0 - s * s) / vs
         else:
             s, ds = sv, 0.0
-        c2, c7, c8, c11, c13 = c[2], c[7], c[8], c[11], c[13]
-        e = c[12] * math.exp(-abs(v) * c13)
-        inner = c[9] + v * (c[10] + v * c11) + e
-        return (c[0] + x * (c[1] + x * c2),
-                c[1] + 2.0 * c2 * x,
-                c[3] + x * (c[4] + x * (c[5] + x * (c[6] + x * c7))) + c8 * x ** (2.0 / 3.0)
-                + s * inner,
-                (c[4] + x * (2.0 * c[5] + x * (3.0 * c[6] + x * 4.0 * c7))
+        e = c12 * math.exp(-abs(v) * c13)
+        inner = c9 + v * (c10 + v * c11) + e
+        return (c0 + x * (c1 + x * c2),
+                c1 + 2.0 * c2 * x,
+                c3 + x * (c4 + x * (c5 + x * (c6 + x * c7))) + c8 * x ** (2.0 / 3.0) + s * inner,
+                (c4 + x * (2.0 * c5 + x * (3.0 * c6 + x * 4.0 * c7))
                  + (2.0 / 3.0) * c8 * x ** (-1.0 / 3.0)),
-                c[14] + x * (c[15] + x * (c[16] + x * c[17])),
-                c[15] + x * (2.0 * c[16] + x * 3.0 * c[17]),
-                ds * inner + s * (c[10] + 2.0 * c11 * v - sv * c13 * e))
+                c14 + x * (c15 + x * (c16 + x * c17)),
+                c15 + x * (2.0 * c16 + x * 3.0 * c17),
+                ds * inner + s * (c10 + 2.0 * c11 * v - sv * c13 * e))
 
     # -- friction ---------------------------------------------------------------------------
     def _sign(self, rate: float) -> tuple[float, float]:
