@@ -94,8 +94,10 @@ class SetpointPublisher:
 
 
 def play_scenario(node, publisher: SetpointPublisher, scenario: Scenario, rate_hz: float,
-                  stop: StopSignal, clock: str = 'wall', spin: Callable[[float], None] = None,
-                  duration_s: float | None = None) -> float:
+                  stop: StopSignal, clock: str = 'wall',
+                  spin: Callable[[float], None] | None = None,
+                  duration_s: float | None = None,
+                  watch: Callable[[], bool] | None = None) -> float:
     """Publish the scenario's references at ``rate_hz`` until its end (or ``duration_s``).
 
     Parameters
@@ -111,8 +113,10 @@ def play_scenario(node, publisher: SetpointPublisher, scenario: Scenario, rate_h
     spin : callable, optional
         ``spin(timeout_s)`` processes callbacks (needed for ``clock='sim'``).
     duration_s : float, optional
-        Play this long instead of the scenario's duration (the profile is evaluated past its
-        end as its formula goes on).
+        Play this long instead of the scenario's duration; past the scenario's end its last
+        values hold.
+    watch : callable, optional
+        Called about every 0.1 s; the play ends early when it returns True.
 
     Returns
     -------
@@ -121,16 +125,23 @@ def play_scenario(node, publisher: SetpointPublisher, scenario: Scenario, rate_h
     """
     duration = scenario.duration_s if duration_s is None else duration_s
     period = 1.0 / rate_hz
+    next_watch = [time.monotonic()]
 
     def publish_at(t_s: float) -> None:
-        tq, k = scenario.references(np.array([min(t_s, duration)]))
+        tq, k = scenario.references(np.array([min(t_s, scenario.duration_s)]))
         publisher.publish(float(tq[0]), float(k[0]))
+
+    def watched() -> bool:
+        if watch is None or time.monotonic() < next_watch[0]:
+            return False
+        next_watch[0] = time.monotonic() + 0.1
+        return bool(watch())
 
     if clock == 'wall':
         start = time.monotonic()
         k = 0
         t = 0.0
-        while not stop.is_set():
+        while not stop.is_set() and not watched():
             t = time.monotonic() - start
             if t >= duration:
                 break
@@ -159,7 +170,7 @@ def play_scenario(node, publisher: SetpointPublisher, scenario: Scenario, rate_h
         next_t = 0.0
         start = None
         publish_at(0.0)
-        while not stop.is_set():
+        while not stop.is_set() and not watched():
             spin(0.05)
             if 't' not in now:
                 continue

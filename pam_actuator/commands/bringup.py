@@ -1,0 +1,402 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""``pam-actuator bringup``: the whole suite of one joint as separate processes.
+
+Order of events:
+
+1. every input is checked (parameters, scenario and its limits, namespace, outputs); nothing
+   starts on a refused run (exit 2);
+2. the children start, each in its own process group, output to ``LOG_DIR/NAME.log``:
+   ``hardware_interface``, ``force_controller`` (muscle a, b), ``allocator``, and the recorder
+   (``pam-actuator record``) when recording;
+3. discovery: bringup waits until every node is in the graph, the allocator subscribes the
+   setpoints, the recorder has subscribed every published topic and the ``enable`` service is
+   there (graph state, no fixed sleeps);
+4. with the twin driver, bringup calls ``enable`` (SetBool) until the hardware interface
+   accepts (it refuses until both force controllers answer); with a real driver it waits for
+   an explicit enable by the user (``hardware_state`` = enabled);
+5. the scenario is played on the setpoint topics (wall clock, or ``/clock`` in lockstep), then
+   the suite runs on until ``--duration`` or Ctrl-C/SIGTERM;
+6. stop: the recorder first (the bag ends with the run, not with the shutdown), then the
+   nodes: SIGINT to each group, then SIGTERM, then SIGKILL;
+7. plot and metrics from the bag, if asked; the exit code is non-zero if a child failed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from ..core.controllers import CONTROLLER_TYPES
+from ..core.scenarios import BUILTIN, Scenario, get_scenario
+from .common import check_writable, settings_from_args
+
+#: How long the suite may take to come up (s): node start-up and discovery on a loaded machine.
+STARTUP_TIMEOUT_S = 60.0
+#: How long the hardware interface may refuse ``enable`` (both controllers must answer), s.
+ENABLE_TIMEOUT_S = 30.0
+
+
+def add_parser(sub) -> None:
+    """Register the subcommand."""
+    p = sub.add_parser(
+        'bringup', help='start the suite as separate processes, play, record, plot',
+        description='Start hardware_interface, two force_controllers (muscle a and b) and the '
+        'allocator as separate processes in one namespace, wait until they are connected, '
+        'enable the hardware interface (twin driver only), optionally play a scenario on the '
+        'setpoint topics and record every topic to a rosbag2 directory; Ctrl-C or the end of '
+        '--duration stops every child. Built-in scenarios: ' + ', '.join(BUILTIN) + '.')
+    p.add_argument('--params', action='append', default=[], metavar='FILE',
+                   help='ROS 2 parameter file for every node (repeatable, later wins; '
+                   'default: the package\'s config/pam_actuator.yaml)')
+    p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                   help='override one parameter for every node, e.g. controller.rate_hz=500')
+    p.add_argument('--namespace', default='/', metavar='NS',
+                   help='namespace of the suite, e.g. /knee (default: /)')
+    p.add_argument('--scenario', default=None, metavar='NAME|FILE',
+                   help='play this scenario\'s torque and stiffness profile')
+    p.add_argument('--duration', type=float, default=None, metavar='S',
+                   help='stop after S seconds of play (default: the scenario\'s duration; '
+                   'without a scenario, until Ctrl-C)')
+    p.add_argument('--record', default=None, metavar='DIR',
+                   help='record every topic to this new rosbag2 directory')
+    p.add_argument('--lockstep', action='store_true',
+                   help='lockstep mode: the twin steps once per answered sample, on /clock')
+    p.add_argument('--controller', choices=CONTROLLER_TYPES, default=None,
+                   help='force controller type (default: passivity, or controller.type)')
+    p.add_argument('--plot', metavar='FILE.png', help='after the run, plot the recording')
+    p.add_argument('--json', metavar='FILE', help='after the run, write the metrics as JSON')
+    p.add_argument('--log-dir', default=None, metavar='DIR',
+                   help='where the children\'s output goes (default: a new temporary folder)')
+    p.set_defaults(run=run)
+
+
+def default_params_file() -> Path | None:
+    """The package's config/pam_actuator.yaml: in the source tree, else in share/."""
+    here = Path(__file__).resolve().parents[2] / 'config' / 'pam_actuator.yaml'
+    if here.is_file():
+        return here
+    installed = Path(sys.prefix) / 'share' / 'pam_actuator' / 'config' / 'pam_actuator.yaml'
+    return installed if installed.is_file() else None
+
+
+def _driver_of(params_files: list[str], overrides: dict[str, Any]) -> str:
+    """The ``driver`` the hardware interface will use (node-only: not in the core Settings)."""
+    import yaml
+
+    driver = 'twin'
+    for path in params_files:
+        tree = yaml.safe_load(Path(path).read_text()) or {}
+        for section in tree.values() if isinstance(tree, dict) else ():
+            if isinstance(section, dict):
+                values = section.get('ros__parameters') or {}
+                if isinstance(values, dict) and 'driver' in values:
+                    driver = str(values['driver'])
+    return str(overrides.get('driver', driver))
+
+
+class _Plan:
+    """Everything bringup will do, checked before anything starts."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        from ..cli import UsageError
+        from ..core.params import parse_override
+        from ..tools.rosutil import normalize_namespace
+        from ..tools.suite import find_executable
+        from .record import check_duration, check_new_bag_dir
+        from .setpoint import check_profile
+
+        self.namespace = normalize_namespace(args.namespace)
+        if not args.params:
+            default = default_params_file()
+            args.params = [str(default)] if default else []
+        for path in args.params:
+            if not Path(path).is_file():
+                raise UsageError(f'--params {path}: no such file')
+        self.params_files = [str(Path(p).resolve()) for p in args.params]
+        extra = {'controller.type': args.controller} if args.controller else {}
+        self.scenario: Scenario | None = get_scenario(args.scenario) if args.scenario else None
+        scenario_overrides = dict(self.scenario.overrides) if self.scenario else {}
+        # the parameters every node gets on top of the files: scenario, --controller, --set
+        self.overrides = dict(scenario_overrides)
+        self.overrides.update(extra)
+        self.overrides.update(dict(parse_override(text) for text in args.set))
+        self.settings = settings_from_args(args, dict(scenario_overrides, **extra))
+        if self.scenario is not None:
+            check_profile(self.scenario, self.settings)
+        check_duration(args.duration)
+        self.duration_s = args.duration if args.duration is not None else (
+            self.scenario.duration_s if self.scenario else None)
+        self.lockstep = bool(args.lockstep)
+        self.driver = _driver_of(self.params_files, self.overrides)
+        if self.lockstep and self.driver != 'twin':
+            raise UsageError(f'--lockstep: needs the twin driver (driver = {self.driver!r})')
+        self.rate_hz = float(self.settings['controller.rate_hz'])
+        self.record_dir = (check_new_bag_dir(args.record, '--record') if args.record else None)
+        check_writable(args.plot, '--plot')
+        check_writable(args.json, '--json')
+        self.plot, self.json = args.plot, args.json
+        if (self.plot or self.json) and self.record_dir is None:
+            # the figure and the metrics come from a recording: make one
+            self.record_dir = Path(tempfile.mkdtemp(prefix='pam_actuator_bag_')) / 'bag'
+        self.log_dir = Path(args.log_dir) if args.log_dir else Path(
+            tempfile.mkdtemp(prefix='pam_actuator_bringup_'))
+        self.executables = {name: find_executable(name) for name in
+                            ('hardware_interface', 'force_controller', 'allocator',
+                             'pam-actuator')}
+
+    def children(self) -> list[tuple[str, list[str]]]:
+        """(name, argv) of every child."""
+        from ..tools.suite import NODE_NAMES, ros_args
+
+        common = dict(self.overrides)
+        hardware = dict(common)
+        others = dict(common)
+        if self.lockstep:
+            hardware['lockstep'] = True
+            others['use_sim_time'] = True
+        exe = self.executables
+        out = [('hardware_interface', [exe['hardware_interface']] + ros_args(
+            self.namespace, NODE_NAMES['hardware_interface'], self.params_files, hardware))]
+        for muscle in 'ab':
+            name = f'force_controller_{muscle}'
+            out.append((name, [exe['force_controller']] + ros_args(
+                self.namespace, NODE_NAMES[name], self.params_files,
+                dict(others, muscle=muscle))))
+        out.append(('allocator', [exe['allocator']] + ros_args(
+            self.namespace, NODE_NAMES['allocator'], self.params_files, others)))
+        if self.record_dir is not None:
+            out.append(('recorder', [exe['pam-actuator'], 'record', str(self.record_dir),
+                                     '--namespace', self.namespace]))
+        return out
+
+
+def run(args: argparse.Namespace) -> int:
+    """Bring the suite up, play, record, stop, analyse."""
+    from ..tools.suite import start_child, stop_children
+
+    plan = _Plan(args)
+    print(f'suite in {plan.namespace}: driver {plan.driver}, '
+          f'{"lockstep" if plan.lockstep else "real time"} at {plan.rate_hz:g} Hz, '
+          f'{plan.settings["controller.type"]} controllers; logs in {plan.log_dir}', flush=True)
+    # children first, before this process starts any DDS thread (fork safety)
+    children = []
+    try:
+        for name, argv in plan.children():
+            children.append(start_child(name, argv, plan.log_dir, os.environ))
+        for c in children:
+            print(f'  started {c.name} (pid {c.pid})', flush=True)
+        outcome = _drive(plan, children)
+    finally:
+        recorder = [c for c in children if c.name == 'recorder']
+        nodes = [c for c in children if c.name != 'recorder']
+        codes = stop_children(recorder)
+        codes.update(stop_children(nodes))
+    failed = {name: code for name, code in codes.items() if code != 0}
+    for name, code in codes.items():
+        child = next(c for c in children if c.name == name)
+        note = f' after {", ".join(child.signals_sent)}' if child.signals_sent else ''
+        print(f'  {name} exited with code {code}{note}')
+    for name in failed:
+        child = next(c for c in children if c.name == name)
+        print(f'pam-actuator bringup: {name} failed (exit code {failed[name]}); log '
+              f'{child.log_path}:\n{child.log_tail()}', file=sys.stderr)
+    metrics = None
+    if plan.record_dir is not None and (plan.record_dir / 'metadata.yaml').is_file():
+        print(f'bag: {plan.record_dir}')
+        if (plan.plot or plan.json) and outcome.get('played'):
+            from .plot import DEFAULT_SETTLE_S, analyse
+
+            settle = plan.scenario.settle_s if plan.scenario else DEFAULT_SETTLE_S
+            end = plan.duration_s
+            metrics = analyse(plan.record_dir, settle, end, plan.namespace, plan.plot,
+                              plan.json, extra=_run_info(plan))
+    if outcome.get('error'):
+        print(f'pam-actuator bringup: {outcome["error"]}', file=sys.stderr)
+        return 1
+    if outcome.get('fault'):
+        hardware = next(c for c in children if c.name == 'hardware_interface')
+        print(f'pam-actuator bringup: the hardware interface went to fault during the run '
+              f'(safe state); its log {hardware.log_path}:\n{hardware.log_tail(3)}',
+              file=sys.stderr)
+        return 1
+    if failed:
+        return 1
+    if metrics is not None and metrics.get('stable') is False:
+        print('pam-actuator bringup: the run was not stable (see the metrics)', file=sys.stderr)
+    return 130 if outcome.get('interrupted') and not outcome.get('played') else 0
+
+
+def _run_info(plan: _Plan) -> dict[str, Any]:
+    return {'scenario': plan.scenario.name if plan.scenario else None,
+            'controller': plan.settings['controller.type'],
+            'control_rate_hz': plan.rate_hz,
+            'mode': 'lockstep' if plan.lockstep else 'real time'}
+
+
+def _drive(plan: _Plan, children) -> dict[str, Any]:
+    """Discovery, enable, play, run on; returns what happened (never raises on a stop)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from std_msgs.msg import String
+    from std_srvs.srv import SetBool
+
+    from .. import topics
+    from ..tools.player import (MIN_RATE_HZ, PLAYER_NODE_NAME, SetpointPublisher,
+                                play_scenario)
+    from ..tools.recorder import RECORDER_NODE_NAME
+    from ..tools.rosutil import StopSignal, full_topic, ros_context
+    from ..tools.suite import NODE_NAMES
+
+    outcome: dict[str, Any] = {}
+    with StopSignal() as stop, ros_context() as context:
+        node = rclpy.create_node(f'{PLAYER_NODE_NAME}_bringup', namespace=plan.namespace,
+                                 context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        state: dict[str, str] = {}
+
+        def on_state(msg) -> None:
+            """Follow the hardware interface's state; a fault after enable spoils the run."""
+            if state.get('hardware') == 'enabled' and msg.data == 'fault':
+                outcome['fault'] = time.monotonic()
+            state['hardware'] = msg.data
+
+        node.create_subscription(
+            String, topics.HARDWARE_STATE, on_state,
+            QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        setpoints = SetpointPublisher(node)
+        enable = node.create_client(SetBool, 'enable')
+
+        def spin(timeout_s: float) -> None:
+            executor.spin_once(timeout_sec=timeout_s)
+
+        def dead() -> str | None:
+            for c in children:
+                code = c.poll()
+                if code is not None:
+                    return f'{c.name} exited during start-up with code {code}:\n{c.log_tail()}'
+            return None
+
+        expected_nodes = set(NODE_NAMES.values())
+        if plan.record_dir is not None:
+            expected_nodes.add(RECORDER_NODE_NAME)
+
+        def ready() -> str | None:
+            """What is still missing, or None when the suite is connected."""
+            present = {n for n, ns in node.get_node_names_and_namespaces()
+                       if ns == plan.namespace}
+            if not expected_nodes <= present:
+                return 'nodes ' + ', '.join(sorted(expected_nodes - present))
+            if not setpoints.matched(subscriber=NODE_NAMES['allocator']):
+                return 'the allocator\'s setpoint subscriptions'
+            if not enable.service_is_ready():
+                return 'the enable service'
+            if plan.record_dir is not None:
+                for name in topics.TYPES:
+                    full = full_topic(plan.namespace, name)
+                    if not node.get_publishers_info_by_topic(full):
+                        continue
+                    if not any(i.node_name == RECORDER_NODE_NAME
+                               for i in node.get_subscriptions_info_by_topic(full)):
+                        return f'the recorder on {full}'
+            return None
+
+        try:
+            start = time.monotonic()
+            missing = ready()
+            while missing is not None:
+                problem = dead()
+                if problem:
+                    outcome['error'] = problem
+                    return outcome
+                if stop.is_set():
+                    outcome['interrupted'] = True
+                    return outcome
+                if time.monotonic() - start > STARTUP_TIMEOUT_S:
+                    outcome['error'] = (f'the suite did not come up within '
+                                        f'{STARTUP_TIMEOUT_S:g} s: waiting for {missing}')
+                    return outcome
+                spin(0.05)
+                missing = ready()
+            print(f'suite up in {time.monotonic() - start:.1f} s', flush=True)
+            if not _enable(plan, node, enable, state, spin, stop, dead, outcome):
+                return outcome
+            outcome['played'] = True
+
+            def child_died() -> bool:
+                problem = dead()
+                if problem:
+                    outcome['error'] = problem.replace('during start-up', 'while running')
+                return problem is not None
+
+            if plan.scenario is not None:
+                rate = max(plan.rate_hz, MIN_RATE_HZ)
+                print(f'playing {plan.scenario.name} for {plan.duration_s:g} s at {rate:g} Hz',
+                      flush=True)
+                play_scenario(node, setpoints, plan.scenario, rate, stop,
+                              'sim' if plan.lockstep else 'wall', spin,
+                              duration_s=plan.duration_s, watch=child_died)
+            else:
+                print('running; Ctrl-C stops the suite' if plan.duration_s is None
+                      else f'running for {plan.duration_s:g} s', flush=True)
+                end = time.monotonic() + (plan.duration_s or math.inf)
+                while not stop.is_set() and time.monotonic() < end and not child_died():
+                    spin(0.05)
+            if outcome.get('error'):
+                return outcome
+            if stop.is_set():
+                outcome['interrupted'] = True
+                print('stopping (signal)', flush=True)
+            return outcome
+        finally:
+            executor.remove_node(node)
+            node.destroy_node()
+
+
+def _enable(plan: _Plan, node, client, state: dict, spin, stop, dead,
+            outcome: dict) -> bool:
+    """Enable the twin (repeat until accepted), or wait for the user's enable of real I/O."""
+    from std_srvs.srv import SetBool
+
+    deadline = time.monotonic() + ENABLE_TIMEOUT_S
+    if plan.driver != 'twin':
+        print(f'driver {plan.driver}: waiting for an explicit enable, e.g. ros2 service call '
+              f'{client.srv_name} std_srvs/srv/SetBool "{{data: true}}"', flush=True)
+        while state.get('hardware') != 'enabled':
+            if stop.is_set():
+                outcome['interrupted'] = True
+                return False
+            problem = dead()
+            if problem:
+                outcome['error'] = problem
+                return False
+            spin(0.05)
+        return True
+    reason = ''
+    while time.monotonic() < deadline:
+        if stop.is_set():
+            outcome['interrupted'] = True
+            return False
+        future = client.call_async(SetBool.Request(data=True))
+        answer_by = time.monotonic() + 5.0
+        while not future.done() and time.monotonic() < answer_by and not stop.is_set():
+            spin(0.05)
+        if future.done() and future.result() is not None:
+            if future.result().success:
+                print('hardware interface enabled', flush=True)
+                return True
+            reason = future.result().message
+        problem = dead()
+        if problem:
+            outcome['error'] = problem
+            return False
+        stop.wait(0.2)
+    outcome['error'] = f'enable refused for {ENABLE_TIMEOUT_S:g} s: {reason or "no answer"}'
+    return False

@@ -1,0 +1,179 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""The suite of one joint as child processes: start, watch, stop in order.
+
+Each child runs in its own session and process group (``start_new_session``), so a Ctrl-C on
+the terminal reaches only the parent, which then stops the children in the order it chooses;
+the signals go to each child's group, so nothing a child started outlives it.  On Linux each
+child also gets ``PR_SET_PDEATHSIG = SIGTERM``: if the parent dies without stopping them (a
+``kill -9``), they stop by themselves instead of running on as orphans.
+
+Stopping: SIGINT to the group, wait, then SIGTERM, wait, then SIGKILL (ROS_NOTES.md).  A
+child's exit code is its verdict: 0 is a clean stop.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+__all__ = ['Child', 'find_executable', 'ros_args', 'start_child', 'stop_children',
+           'NODE_NAMES']
+
+#: Node name of each child of the suite (the force controllers get one per muscle).
+NODE_NAMES = {'hardware_interface': 'hardware_interface',
+              'force_controller_a': 'force_controller_a',
+              'force_controller_b': 'force_controller_b',
+              'allocator': 'allocator'}
+
+_PR_SET_PDEATHSIG = 1
+
+
+def find_executable(name: str) -> str:
+    """The console script ``name`` next to the running interpreter, else on PATH.
+
+    Raises
+    ------
+    pam_actuator.cli.UsageError
+        If it is in neither place (the package is not installed in this environment).
+    """
+    from ..cli import UsageError
+
+    beside = Path(sys.executable).parent / name
+    if beside.is_file() and os.access(beside, os.X_OK):
+        return str(beside)
+    found = shutil.which(name)
+    if found:
+        return found
+    raise UsageError(f'executable {name!r}: not found next to {sys.executable} nor on PATH; '
+                     'install the package (pip install -e .) or source its colcon install')
+
+
+def _format_value(value: Any) -> str:
+    """A parameter value as ``-p name:=value`` wants it (YAML)."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def ros_args(namespace: str, node_name: str, params_files: Sequence[str | Path],
+             parameters: Mapping[str, Any]) -> list[str]:
+    """``--ros-args`` of one node: namespace, node name, params files, then ``-p`` overrides."""
+    argv = ['--ros-args', '-r', f'__ns:={namespace}', '-r', f'__node:={node_name}']
+    for path in params_files:
+        argv += ['--params-file', str(path)]
+    for name, value in parameters.items():
+        argv += ['-p', f'{name}:={_format_value(value)}']
+    return argv
+
+
+@dataclass
+class Child:
+    """One child process and where its output goes."""
+
+    name: str
+    argv: list[str]
+    log_path: Path
+    process: subprocess.Popen | None = None
+    returncode: int | None = None
+    signals_sent: list[str] = field(default_factory=list)
+
+    @property
+    def pid(self) -> int:
+        """Process id (and process group id) of the child."""
+        assert self.process is not None
+        return self.process.pid
+
+    def poll(self) -> int | None:
+        """Exit code if the child has ended, else None."""
+        if self.process is None:
+            return self.returncode
+        code = self.process.poll()
+        if code is not None:
+            self.returncode = code
+        return code
+
+    def log_tail(self, lines: int = 5) -> str:
+        """The last lines of the child's output."""
+        try:
+            text = self.log_path.read_text(errors='replace').strip().splitlines()
+        except OSError:
+            return ''
+        return '\n'.join(text[-lines:])
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when the parent dies (Linux; no-op elsewhere)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+
+
+def start_child(name: str, argv: list[str], log_dir: Path,
+                env: Mapping[str, str] | None = None) -> Child:
+    """Start ``argv`` in its own process group, stdout and stderr to ``log_dir/name.log``."""
+    log_dir.mkdir(parents=True, exist_ok=True)
+    child = Child(name, argv, log_dir / f'{name}.log')
+    with open(child.log_path, 'wb') as log:
+        child.process = subprocess.Popen(
+            argv, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
+            start_new_session=True, env=dict(env) if env is not None else None,
+            preexec_fn=_die_with_parent if sys.platform.startswith('linux') else None)
+    return child
+
+
+def _signal_group(child: Child, number: int) -> None:
+    try:
+        os.killpg(child.pid, number)
+        child.signals_sent.append(signal.Signals(number).name)
+    except ProcessLookupError:
+        pass
+
+
+def _wait_all(children: Iterable[Child], timeout_s: float) -> list[Child]:
+    """Wait until each child has ended or ``timeout_s`` passed; the ones still running."""
+    deadline = time.monotonic() + timeout_s
+    running = [c for c in children if c.poll() is None]
+    while running and time.monotonic() < deadline:
+        time.sleep(0.02)
+        running = [c for c in running if c.poll() is None]
+    return running
+
+
+def stop_children(children: Sequence[Child], sigint_wait_s: float = 10.0,
+                  sigterm_wait_s: float = 5.0) -> dict[str, int]:
+    """Stop the children together: SIGINT, then SIGTERM, then SIGKILL to each group.
+
+    Returns
+    -------
+    dict of str to int
+        Exit code per child name (negative: killed by that signal number).
+    """
+    running = [c for c in children if c.poll() is None]
+    for child in running:
+        _signal_group(child, signal.SIGINT)
+    running = _wait_all(running, sigint_wait_s)
+    for child in running:
+        _signal_group(child, signal.SIGTERM)
+    running = _wait_all(running, sigterm_wait_s)
+    for child in running:
+        _signal_group(child, signal.SIGKILL)
+    _wait_all(running, 5.0)
+    for child in children:
+        # whatever the child itself started ends with it: nothing may outlive the group
+        try:
+            os.killpg(child.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    return {c.name: c.poll() if c.poll() is not None else -signal.SIGKILL for c in children}
