@@ -338,7 +338,7 @@ def _weak_terms(info: dict, names: Sequence[str], count: int = 3) -> list[str]:
 def fit_muscle(data: MuscleData, smoothing_velocity_mps: float = 0.005,
                prior: MuscleParams | None = None,
                lambda4_bounds_mps: tuple[float, float] = (2.0e-4, 0.5),
-               rcond: float = 1.0e-9,
+               rcond: float = 1.0e-6,
                progress: Callable[[float], None] | None = None) -> FitResult:
     """Fit the 14 constants of eq. (1) to one muscle's training data.
 
