@@ -16,7 +16,7 @@ from .core.params import ParameterError
 from .core.scenarios import ScenarioError
 
 #: Subcommand modules under pam_actuator.commands, in the order of ``--help``.
-COMMANDS = ('experiment', 'params', 'bringup', 'setpoint', 'record', 'plot')
+COMMANDS = ('experiment', 'params', 'bringup', 'setpoint', 'record', 'plot', 'identify')
 
 
 class UsageError(ValueError):
