@@ -179,6 +179,7 @@ class MuscleModel:
     smoothing_velocity_mps: float = 0.005
     zeta_pa: float = ZETA_DRY_AIR_PA
     _c: tuple = field(init=False, repr=False, compare=False)
+    _memo: list = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.smoothing_velocity_mps) and self.smoothing_velocity_mps >= 0.0):
@@ -195,6 +196,8 @@ class MuscleModel:
             p.lambda0, p.lambda1, p.lambda2, p.lambda3, 1.0 / p.lambda4,
             p.v0, p.v1, p.v2, p.v3,
         )))
+        # (length, rate, terms) of the last terms() call; one item, replaced whole
+        object.__setattr__(self, '_memo', [(math.nan, math.nan, None)])
 
     # -- length terms -----------------------------------------------------------------------
     def beta(self, length_m: float) -> float:
@@ -249,8 +252,14 @@ class MuscleModel:
         Notes
         -----
         The control loop needs most of these at the same (L, L') every period; one call with
-        plain-float locals costs about as much as two of the single-term methods.
+        plain-float locals costs about as much as two of the single-term methods.  The last
+        result is kept: a locked link, or the twin's substeps while the joint rests, ask for
+        the same (L, L') again and again, and get it back without any arithmetic.
         """
+        memo = self._memo
+        last = memo[0]
+        if length_m == last[0] and rate_mps == last[1]:
+            return last[2]
         (c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11, c12, c13,
          c14, c15, c16, c17) = self._c
         x = length_m
@@ -264,14 +273,16 @@ class MuscleModel:
             s, ds = sv, 0.0
         e = c12 * math.exp(-abs(v) * c13)
         inner = c9 + v * (c10 + v * c11) + e
-        return (c0 + x * (c1 + x * c2),
-                c1 + 2.0 * c2 * x,
-                c3 + x * (c4 + x * (c5 + x * (c6 + x * c7))) + c8 * x ** (2.0 / 3.0) + s * inner,
-                (c4 + x * (2.0 * c5 + x * (3.0 * c6 + x * 4.0 * c7))
-                 + (2.0 / 3.0) * c8 * x ** (-1.0 / 3.0)),
-                c14 + x * (c15 + x * (c16 + x * c17)),
-                c15 + x * (2.0 * c16 + x * 3.0 * c17),
-                ds * inner + s * (c10 + 2.0 * c11 * v - sv * c13 * e))
+        out = (c0 + x * (c1 + x * c2),
+               c1 + 2.0 * c2 * x,
+               c3 + x * (c4 + x * (c5 + x * (c6 + x * c7))) + c8 * x ** (2.0 / 3.0) + s * inner,
+               (c4 + x * (2.0 * c5 + x * (3.0 * c6 + x * 4.0 * c7))
+                + (2.0 / 3.0) * c8 * x ** (-1.0 / 3.0)),
+               c14 + x * (c15 + x * (c16 + x * c17)),
+               c15 + x * (2.0 * c16 + x * 3.0 * c17),
+               ds * inner + s * (c10 + 2.0 * c11 * v - sv * c13 * e))
+        memo[0] = (length_m, rate_mps, out)
+        return out
 
     # -- friction ---------------------------------------------------------------------------
     def _sign(self, rate: float) -> tuple[float, float]:
