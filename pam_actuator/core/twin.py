@@ -235,38 +235,64 @@ class Twin:
         # a valve cannot fill above its present supply; it bleeds down toward it at its own lag
         p_fill = min(p_top, self.supply_pressure_pa)
         slew = c.valve_slew_pa_per_s * h
-        cmds = []
-        for cmd in (pressure_cmd_a_pa, pressure_cmd_b_pa):
-            if not math.isfinite(cmd):
-                cmd = 0.0
-            cmds.append(min(max(cmd, 0.0), p_fill))
+        cmd_a = pressure_cmd_a_pa if math.isfinite(pressure_cmd_a_pa) else 0.0
+        cmd_b = pressure_cmd_b_pa if math.isfinite(pressure_cmd_b_pa) else 0.0
+        cmd_a = min(max(cmd_a, 0.0), p_fill)
+        cmd_b = min(max(cmd_b, 0.0), p_fill)
         atm, npoly = c.atmosphere_pa, c.polytropic_index
-        ma, mb = self.muscle_a, self.muscle_b
         inertia = c.inertia_kgm2
+        # The two muscles are written out and their model terms taken in one call each: this
+        # loop runs `substeps` times per control period and per-muscle tuples, enumerate and
+        # method calls cost more than its arithmetic.  Same operations, same order as
+        # _muscle_forces() and the per-muscle form, so the same numbers.
+        valve_a, valve_b = self._valves
+        keep_a, keep_b = 1.0 - valve_a.eps_decay, 1.0 - valve_b.eps_decay
+        delayed = self._delay_steps > 0
+        terms_a, terms_b = self.muscle_a.terms, self.muscle_b.terms
+        length_a0, length_b0, theta0 = g.length_a_m, g.length_b_m, g.theta0_rad
+        locked = c.link_locked
         for _ in range(c.substeps):
-            la, lb = g.lengths(self.theta_rad)
+            d = r * (self.theta_rad - theta0)
+            la, lb = length_a0 - d, length_b0 + d             # eq. (3), Geometry.lengths
             rate = r * self.theta_rate_rad_s                  # L_b' = +rate, L_a' = -rate
-            for i, (valve, model, length, lrate) in enumerate(
-                    ((self._valves[0], ma, la, -rate), (self._valves[1], mb, lb, rate))):
-                if self._delay_steps:
-                    valve.delay.append(cmds[i])
-                    target = valve.delay.popleft()
-                else:
-                    target = cmds[i]
-                p = valve.pressure_pa
-                dp = (target - p) * (1.0 - valve.eps_decay)  # exact first-order lag, eq. (21)
-                if dp > slew:
-                    dp = slew
-                elif dp < -slew:
-                    dp = -slew
-                if lrate != 0.0:
-                    # gas law for the air that the valve has not yet exchanged
-                    dp -= npoly * (p + atm) * model.dvolume(length) / model.volume(length) * lrate * h
-                p += dp
-                valve.pressure_pa = 0.0 if p < 0.0 else p_top if p > p_top else p
-            fa, fb = self._muscle_forces()
+            beta_a, _, gamma_a, _, vol_a, dvol_a, _ = terms_a(la, -rate)
+            beta_b, _, gamma_b, _, vol_b, dvol_b, _ = terms_b(lb, rate)
+            if delayed:
+                valve_a.delay.append(cmd_a)
+                target_a = valve_a.delay.popleft()
+                valve_b.delay.append(cmd_b)
+                target_b = valve_b.delay.popleft()
+            else:
+                target_a, target_b = cmd_a, cmd_b
+            # muscle a: exact first-order lag, eq. (21), slew limit, gas law for the air that
+            # the valve has not yet exchanged
+            p = valve_a.pressure_pa
+            dp = (target_a - p) * keep_a
+            if dp > slew:
+                dp = slew
+            elif dp < -slew:
+                dp = -slew
+            if rate != 0.0:
+                dp -= npoly * (p + atm) * dvol_a / vol_a * -rate * h
+            p += dp
+            pa = valve_a.pressure_pa = 0.0 if p < 0.0 else p_top if p > p_top else p
+            # muscle b: the same
+            p = valve_b.pressure_pa
+            dp = (target_b - p) * keep_b
+            if dp > slew:
+                dp = slew
+            elif dp < -slew:
+                dp = -slew
+            if rate != 0.0:
+                dp -= npoly * (p + atm) * dvol_b / vol_b * rate * h
+            p += dp
+            pb = valve_b.pressure_pa = 0.0 if p < 0.0 else p_top if p > p_top else p
+            fa = pa * beta_a - gamma_a                        # eq. (2)
+            fb = pb * beta_b - gamma_b
+            fa = fa if fa > 0.0 else 0.0                      # cables only pull
+            fb = fb if fb > 0.0 else 0.0
             self._forces = (fa, fb)
-            if not c.link_locked:
+            if not locked:
                 self._step_link(r * (fa - fb), h, inertia)
             self.time_s += h
         # keep time an exact multiple of dt against rounding
