@@ -88,6 +88,7 @@
       pressure_deficit_samples: 20
       valve_slew_pa_per_s: 4000000.0
       valve_watchdog_s: 0.02
+      twin_write_log: ''
       inject: ''
     twin:
       seed: 1

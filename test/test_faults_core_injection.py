@@ -207,4 +207,5 @@ def test_faults_core_imports_no_ros():
             for a in node.names}
     mods |= {node.module.split('.')[0] for node in ast.walk(tree)
              if isinstance(node, ast.ImportFrom) and node.module and node.level == 0}
-    assert mods <= {'__future__', 'math', 'collections', 'dataclasses', 'typing', 'numpy'}, mods
+    assert mods <= {'__future__', 'math', 'time', 'collections', 'dataclasses', 'typing',
+                    'numpy'}, mods

@@ -59,6 +59,7 @@ same encoder count for ever.
 from __future__ import annotations
 
 import math
+import time
 from collections import deque
 from dataclasses import dataclass
 from typing import Iterable, NamedTuple
@@ -174,10 +175,15 @@ class FaultyTwin:
         Scheduled faults (twin time).
     watchdog_s : float >= 0
         Valve firmware watchdog: vent if no fresh command for this long, s (0: no watchdog).
+    write_log : str, optional
+        File to which every write that reaches the valves is appended as
+        ``time_s,P_a,P_b,wall_s`` (twin time before the step, Pa after the watchdog, monotonic
+        wall time), flushed on :meth:`close`; tests read it to see what a process wrote and
+        when.  '' for none.
     """
 
     def __init__(self, twin: Twin, faults: Iterable[FaultSpec] = (),
-                 watchdog_s: float = 0.0) -> None:
+                 watchdog_s: float = 0.0, write_log: str = '') -> None:
         if not (math.isfinite(watchdog_s) and watchdog_s >= 0.0):
             raise ValueError(f'faults.valve_watchdog_s = {watchdog_s!r}: must be >= 0 (s)')
         self.twin = twin
@@ -188,13 +194,20 @@ class FaultyTwin:
         self.watchdog_tripped = False
         #: The pressures (Pa) that were last applied to the valves, after the watchdog.
         self.last_write_pa = (0.0, 0.0)
+        self._log = open(write_log, 'a', buffering=1 << 16) if write_log else None
 
     @classmethod
     def from_settings(cls, settings, twin: Twin | None = None) -> 'FaultyTwin':
         """Wrap ``twin`` (or a new one from settings) with ``faults.inject`` and the watchdog."""
         twin = twin if twin is not None else Twin.from_settings(settings)
         return cls(twin, parse_schedule(settings['faults.inject']),
-                   settings['faults.valve_watchdog_s'])
+                   settings['faults.valve_watchdog_s'], settings['faults.twin_write_log'])
+
+    def close(self) -> None:
+        """Flush and close the write log."""
+        if self._log is not None:
+            self._log.close()
+            self._log = None
 
     # -- on demand --------------------------------------------------------------------------
     def inject(self, kind: str, channel: str = '', value: float = 0.0,
@@ -333,6 +346,8 @@ class FaultyTwin:
                     cmd_b = cmd_b * (1.0 - f.value)
         twin.supply_pressure_pa = supply
         self.last_write_pa = (cmd_a, cmd_b)
+        if self._log is not None:
+            self._log.write(f'{t!r},{cmd_a!r},{cmd_b!r},{time.monotonic()!r}\n')
         twin.step(cmd_a, cmd_b)
 
     _held = (0.0, 0.0)

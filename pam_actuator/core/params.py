@@ -250,10 +250,13 @@ def _build_spec() -> dict[str, ParamSpec]:
                   0.0, 1e9, lo_open=True),
         ParamSpec('faults.valve_watchdog_s', 0.02, 's',
                   'twin only: the valve firmware vents if no fresh command for this long '
-                  '(0: no watchdog)', 0.0, 10.0),
+                  '(0: no watchdog)', 0.0, 10.0, read_only=True),
+        ParamSpec('faults.twin_write_log', '', '',
+                  'twin only: file to which every valve write is appended as time_s,P_a,P_b,'
+                  'wall_s (tests read it); empty: none', read_only=True),
         ParamSpec('faults.inject', '', '',
                   'twin only: faults to inject, KIND[:CHANNEL][=VALUE]@START[..END]; ... '
-                  '(twin time, s; see core.faults)'),
+                  '(twin time, s; see core.faults)', read_only=True),
         # -- the simulated twin --------------------------------------------------------------
         ParamSpec('twin.seed', 1, '', 'seed of the twin\'s truth draw and sensor noise', 0,
                   2 ** 31 - 1),

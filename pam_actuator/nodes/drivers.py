@@ -28,8 +28,9 @@ from __future__ import annotations
 
 from typing import Protocol, runtime_checkable
 
+from ..core.faults import FaultyTwin
 from ..core.params import ParameterError, Settings
-from ..core.twin import Measurement, TrueState, Twin
+from ..core.twin import Measurement, TrueState
 
 __all__ = ['Driver', 'TwinDriver', 'load_driver', 'ENTRY_POINT_GROUP']
 
@@ -58,16 +59,19 @@ class Driver(Protocol):
 class TwinDriver:
     """The simulated module (``core.twin.Twin``); ``write`` advances it one control period.
 
+    The twin is wrapped in ``core.faults.FaultyTwin``: the faults of ``faults.inject``, the valve
+    firmware watchdog (``faults.valve_watchdog_s``) and the write log (``faults.twin_write_log``).
+
     Parameters
     ----------
     settings : Settings
-        ``twin.*``, ``geometry.*`` and ``controller.rate_hz`` (the twin's step).
+        ``twin.*``, ``geometry.*``, ``faults.*`` and ``controller.rate_hz`` (the twin's step).
     """
 
     simulated = True
 
     def __init__(self, settings: Settings) -> None:
-        self.twin = Twin.from_settings(settings)
+        self.twin = FaultyTwin.from_settings(settings)
         self.writes = 0
 
     def read(self) -> Measurement:
@@ -88,7 +92,8 @@ class TwinDriver:
         return self.twin.truth()
 
     def close(self) -> None:
-        """Nothing to release."""
+        """Flush the write log."""
+        self.twin.close()
 
 
 def load_driver(name: str, settings: Settings, config_path: str = '') -> Driver:

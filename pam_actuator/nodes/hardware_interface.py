@@ -36,6 +36,7 @@ from typing import Any
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
+from ..core.faults import FaultDetector
 from ..core.filters import Differentiator
 from ..core.geometry import Geometry
 from ..core.params import SPEC, ParameterError
@@ -50,12 +51,17 @@ __all__ = ['HardwareInterface', 'main', 'PARAMETERS', 'DISABLED', 'ENABLED', 'FA
 DISABLED, ENABLED, FAULT = 'disabled', 'enabled', 'fault'
 
 #: Parameters of this node (the twin's are read-only here: the twin is built once).
-PARAMETERS = ([n for n in SPEC if n.startswith(('geometry.', 'limits.', 'twin.'))]
-              + ['controller.rate_hz', 'controller.rate_filter_s', 'driver', 'driver_config',
+_PREFIXES = ('geometry.', 'limits.', 'twin.', 'faults.', 'model.')
+PARAMETERS = ([n for n in SPEC if n.startswith(_PREFIXES)]
+              + ['controller.rate_hz', 'controller.rate_filter_s',
+                 'controller.valve_time_constant_s', 'driver', 'driver_config',
                  'lockstep', 'lockstep_patience_s', 'auto_enable', 'safe_state', 'safe_ramp_s',
                  'safe_cocontract_pa', 'enable_ramp_s', 'command_timeout_periods',
                  'diagnostics_rate_hz'])
-_READ_ONLY = [n for n in SPEC if n.startswith('twin.')] + ['controller.rate_filter_s']
+# the sensor-fault detector (faults.*, with the controllers' model.* and valve epsilon) is
+# built once
+_READ_ONLY = ([n for n in SPEC if n.startswith(('twin.', 'faults.'))]
+              + ['controller.rate_filter_s', 'controller.valve_time_constant_s'])
 
 
 class HardwareInterface(Node):
@@ -92,6 +98,7 @@ class HardwareInterface(Node):
                                  f'(driver = {p["driver"]!r}); enable real I/O explicitly')
         self.geometry = Geometry.from_settings(settings)
         self.velocity = Differentiator(p['controller.rate_filter_s'], self.dt_s)
+        self.detector = FaultDetector.from_settings(settings)
 
         from rosgraph_msgs.msg import Clock as ClockMsg
         from sensor_msgs.msg import FluidPressure, JointState
@@ -215,6 +222,7 @@ class HardwareInterface(Node):
         if stale:
             return False, ('no fresh pressure command from the force controller of muscle '
                            + ' and '.join(stale) + ': is it running?')
+        self.detector.reset()           # a fault that persists is found again at once
         self.state = ENABLED
         self.fault_reason = ''
         self._enable_ns = self._sample_ns or 0
@@ -463,6 +471,11 @@ class HardwareInterface(Node):
             self.faults['sensor'] += 1
             if self.state != FAULT:
                 self._enter_safe(FAULT, f'sensor: non-finite reading {tuple(m)}')
+        # the commands in force over the period that ended at this sample: the last written
+        for d in self.detector.step(m, *self._last_written):
+            if self.state != FAULT:
+                self._enter_safe(FAULT, f'sensor fault {d.code} at {d.time_s:.6f} s: '
+                                        f'{d.message}')
         theta = m.theta_rad
         if math.isfinite(theta):
             self._theta_rate = self.velocity.step(theta)
@@ -534,6 +547,7 @@ class HardwareInterface(Node):
                       'limit_stiffness_min_nm_per_rad': p['limits.stiffness_min_nm_per_rad'],
                       'limit_stiffness_max_nm_per_rad': p['limits.stiffness_max_nm_per_rad'],
                       'limit_force_min_n': p['limits.force_min_n'],
+                      'sensor_faults': ' '.join(sorted(self.detector.codes)) or 'none',
                       **{f'faults_{k}': v for k, v in self.faults.items()}}
             self._max_period_s = 0.0
             self._compute_s = 0.0
