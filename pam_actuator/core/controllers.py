@@ -185,8 +185,8 @@ class ForceController:
         """
         if not (math.isfinite(force_ref_n) and math.isfinite(force_n)
                 and math.isfinite(pressure_pa) and math.isfinite(length_m)
-                and math.isfinite(rate_mps)):
-            raise ValueError('force controller inputs must be finite: '
+                and math.isfinite(rate_mps) and length_m > 0.0):
+            raise ValueError('force controller inputs must be finite, length_m > 0: '
                              f'force_ref_n={force_ref_n!r}, force_n={force_n!r}, '
                              f'pressure_pa={pressure_pa!r}, length_m={length_m!r}, '
                              f'rate_mps={rate_mps!r}')
@@ -201,6 +201,14 @@ class ForceController:
         if self._fr_dot_lp is not None:
             fr_dot = self._fr_dot_lp.step(fr_dot)
         ldd = self._ldd.step(rate_mps)
+        if not (math.isfinite(fr_dot) and math.isfinite(ldd)):
+            # a jump too large for float arithmetic (finite inputs near 1e308) would leave inf
+            # or NaN in the derivative filters for good: restart them from this sample
+            self._fr_dot.reset(force_ref_n)
+            self._ldd.reset(rate_mps)
+            if self._fr_dot_lp is not None:
+                self._fr_dot_lp.reset()
+            fr_dot = ldd = 0.0
         lim = cfg.accel_limit_mps2
         ldd = lim if ldd > lim else -lim if ldd < -lim else ldd
         if self._passivity:
@@ -214,7 +222,10 @@ class ForceController:
         else:
             force_cmd = u
         pmax = cfg.pressure_max_pa
-        raw = (force_cmd + gamma) / beta if beta > 0.0 else (pmax if force_cmd > 0 else 0.0)
+        # beta <= 0: the model is not usable at this length; command the bound that force_cmd
+        # points to, as a saturation (the feedback state is held below)
+        raw = ((force_cmd + gamma) / beta if beta > 0.0
+               else math.inf if force_cmd > 0.0 else -math.inf)
         saturated = False
         if not raw <= pmax:  # also catches NaN
             saturated = True
@@ -223,7 +234,7 @@ class ForceController:
             cmd = pmax if raw == raw else self._last.pressure_cmd_pa
         elif raw < 0.0:
             saturated = True
-            if error < 0.0:
+            if error < 0.0 or raw == -math.inf:
                 feedback.s1, feedback.s2 = saved_s1, saved_s2
             cmd = 0.0
         else:
