@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings as hypothesis_settings, strategies as st
+from hypothesis import given, strategies as st
 
 from pam_actuator.core.controllers import CONTROLLER_TYPES, ControllerConfig, ForceController
 from pam_actuator.core.experiment import ClosedLoop
