@@ -292,5 +292,12 @@ def save_profile(profile: PressureProfile, path) -> None:
 
 def load_profile(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Read a profile CSV back: (time_s, pressure_a_pa, pressure_b_pa)."""
-    data = np.genfromtxt(path, delimiter=',', comments='#', names=True)
-    return data['time_s'], data['pressure_a_pa'], data['pressure_b_pa']
+    with open(path) as f:
+        lines = [line for line in f if line.strip() and not line.lstrip().startswith('#')]
+    header = [h.strip() for h in lines[0].split(',')] if lines else []
+    need = ['time_s', 'pressure_a_pa', 'pressure_b_pa']
+    if any(n not in header for n in need):
+        raise ValueError(f'{path}: header {header!r}: a pressure profile has columns '
+                         + ', '.join(need))
+    data = np.loadtxt(lines[1:], delimiter=',', ndmin=2)
+    return tuple(data[:, header.index(n)] for n in need)
