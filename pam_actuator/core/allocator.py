@@ -77,6 +77,9 @@ class AllocatorLimits(NamedTuple):
     rate_max_mps: float = 2.0
 
 
+_new_tuple = tuple.__new__
+
+
 class Allocator:
     """Force references from torque and stiffness references, eq. (16)-(20), with saturation.
 
@@ -130,10 +133,14 @@ class Allocator:
         Allocation
             Never NaN.  Non-finite inputs raise ``ValueError`` naming the input.
         """
-        for name, value in (('torque_nm', torque_nm), ('stiffness_nm_per_rad', stiffness_nm_per_rad),
-                            ('theta_rad', theta_rad), ('theta_rate_rad_s', theta_rate_rad_s)):
-            if not math.isfinite(value):
-                raise ValueError(f'allocator input {name} = {value!r}: must be finite')
+        isfinite = math.isfinite
+        if not (isfinite(torque_nm) and isfinite(stiffness_nm_per_rad) and isfinite(theta_rad)
+                and isfinite(theta_rate_rad_s)):
+            for name, value in (('torque_nm', torque_nm),
+                                ('stiffness_nm_per_rad', stiffness_nm_per_rad),
+                                ('theta_rad', theta_rad), ('theta_rate_rad_s', theta_rate_rad_s)):
+                if not isfinite(value):
+                    raise ValueError(f'allocator input {name} = {value!r}: must be finite')
         g, lim, ma, mb = self.geometry, self.limits, self.model_a, self.model_b
         r = g.pulley_radius_m
         input_clipped = False
@@ -147,14 +154,16 @@ class Allocator:
             input_clipped = True
         la, lb = g.length_a_m - r * dtheta, g.length_b_m + r * dtheta
         # Length terms of both muscles, eq. (9)-(18); L_a' = -r theta', L_b' = +r theta'.
-        ba, bb = ma.beta(la), mb.beta(lb)
-        va, vb = ma.volume(la), mb.volume(lb)
+        # A length <= 0 has no model (L**(2/3), L**(-1/3)); beta or V <= 0 neither.
+        if not (la > 0.0 and lb > 0.0):
+            return self._safe
+        ba, phia, ga, psia, va, dva, _ = ma.terms(la, -rate)
+        bb, phib, gb, psib, vb, dvb, _ = mb.terms(lb, rate)
         if not (ba > 0.0 and bb > 0.0 and va > 0.0 and vb > 0.0):
             return self._safe
-        ga, gb = ma.gamma(la, -rate), mb.gamma(lb, rate)
-        ua, ub = ba * ma.dvolume(la) / va, bb * mb.dvolume(lb) / vb          # eq. (17)
-        wa, wb = (ma.phi(la) - ua) / ba, (mb.phi(lb) - ub) / bb              # eq. (18)
-        psi = ma.psi(la) + mb.psi(lb)
+        ua, ub = ba * dva / va, bb * dvb / vb                                 # eq. (17)
+        wa, wb = (phia - ua) / ba, (phib - ub) / bb                           # eq. (18)
+        psi = psia + psib
         zeta = ma.zeta_pa
         # Each muscle's force interval: F >= F_min and 0 <= (F + gamma)/beta <= P_max.
         pmax = lim.pressure_max_pa
@@ -200,9 +209,11 @@ class Allocator:
         fb = fa - d                                                           # eq. (20)
         pa = min(max((fa + ga) / ba, 0.0), pmax)
         pb = min(max((fb + gb) / bb, 0.0), pmax)
-        return Allocation(fa, fb, pa, pb, r * d, k0 + slope * fa, min(k_at_lo, k_at_hi),
-                          max(k_at_lo, k_at_hi), torque_clipped, stiffness_clipped, degenerate,
-                          input_clipped)
+        # tuple.__new__ skips the NamedTuple's Python-level __new__ (a third of its cost)
+        return _new_tuple(Allocation, (fa, fb, pa, pb, r * d, k0 + slope * fa,
+                                       min(k_at_lo, k_at_hi), max(k_at_lo, k_at_hi),
+                                       torque_clipped, stiffness_clipped, degenerate,
+                                       input_clipped))
 
     def stiffness_interval(self, torque_nm: float, theta_rad: float,
                            theta_rate_rad_s: float = 0.0) -> tuple[float, float]:
