@@ -14,13 +14,12 @@ import sys
 
 from .core.params import ParameterError
 from .core.scenarios import ScenarioError
+from .errors import UsageError
+
+__all__ = ['COMMANDS', 'UsageError', 'build_parser', 'main']
 
 #: Subcommand modules under pam_actuator.commands, in the order of ``--help``.
-COMMANDS = ('experiment', 'params', 'bringup', 'setpoint', 'record', 'plot', 'identify')
-
-
-class UsageError(ValueError):
-    """Bad command-line input that argparse cannot see (exit code 2)."""
+COMMANDS = ('experiment', 'params', 'bringup', 'setpoint', 'record', 'plot', 'identify', 'tune')
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -49,7 +49,7 @@ def write_json(path: str | Path, data: Any) -> None:
 
 def check_writable(path: str | Path | None, what: str) -> None:
     """Refuse early an output path whose folder cannot be created (nothing is written yet)."""
-    from ..cli import UsageError
+    from ..errors import UsageError
 
     if path is None:
         return
