@@ -1,0 +1,151 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""Short offline closed loops with asserted error bounds, and the metrics on synthetic signals."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from pam_actuator.core.experiment import run_scenario
+from pam_actuator.core.metrics import (
+    bandwidth_analysis, is_stable, lag_ms, scenario_metrics, sine_response, tracking)
+from pam_actuator.core.params import Settings
+from pam_actuator.core.scenarios import BUILTIN
+
+DT = 1e-3
+
+
+def short(name: str, duration_s: float = 2.5):
+    """A built-in scenario cut to ``duration_s`` (settling time kept)."""
+    return dataclasses.replace(BUILTIN[name], duration_s=duration_s)
+
+
+# Bounds about 2-4x above what 2.5 s runs measure here (README "Tests"), below the issue's
+# targets for the whole scenarios where the paper makes a claim.
+@pytest.mark.parametrize('kind, torque_bound, stiffness_bound', [
+    ('passivity', 0.03, 0.06),
+    ('pid_ff', 0.08, 0.08),
+    ('pid', 0.15, 0.1),
+    ('leadlag', 0.15, 0.3),
+])
+def test_fig7_short_run(kind, torque_bound, stiffness_bound):
+    m = run_scenario(short('fig7'), Settings({'controller.type': kind})).metrics
+    assert m['stable'] is True
+    assert m['torque_nrmse'] < torque_bound
+    assert m['stiffness_nrmse'] < stiffness_bound
+    assert m['controller'] == kind
+    for key in ('torque_rmse', 'torque_nrmse', 'torque_lag_ms', 'stiffness_rmse',
+                'stiffness_nrmse', 'stable'):
+        assert key in m                    # DESIGN.md's --json keys
+
+
+@pytest.mark.parametrize('kind, torque_bound', [
+    ('passivity', 0.03), ('pid_ff', 0.03), ('pid', 0.05), ('leadlag', 0.1)])
+def test_torque_0p5hz_short_run(kind, torque_bound):
+    m = run_scenario(short('torque_0p5hz'), Settings({'controller.type': kind})).metrics
+    assert m['stable'] is True
+    assert m['torque_nrmse'] < torque_bound
+    assert m['stiffness_nrmse'] is None    # constant stiffness reference
+    assert abs(m['torque_lag_ms']) < 20.0
+
+
+def test_run_logs_are_consistent():
+    r = run_scenario(short('fig7', 1.5))
+    log = r.log
+    n = int(round(1.5 / DT))
+    assert all(len(v) == n for v in log.values())
+    np.testing.assert_allclose(np.diff(log['time_s']), DT, rtol=1e-9)
+    assert np.all((log['pressure_cmd_a_pa'] >= 0.0) & (log['pressure_cmd_a_pa'] <= 8e5))
+    # the logged torque reference is the scenario's
+    t = np.arange(n) * DT
+    np.testing.assert_allclose(log['torque_ref_nm'], 15.0 * np.sin(2 * np.pi * 2.2 * t),
+                               atol=1e-9)
+    # the metrics are those of the log
+    again = scenario_metrics(log, r.scenario.settle_s, DT)
+    assert again['torque_nrmse'] == r.metrics['torque_nrmse']
+
+
+def test_unstable_gains_are_flagged_not_stable():
+    # A PID with 30x the default gain on the locked link: the loop rings or diverges.
+    m = run_scenario(short('torque_0p5hz', 2.0),
+                     Settings({'controller.type': 'pid', 'controller.pid_kp': 15.0})).metrics
+    assert m['stable'] is False
+
+
+# -- metrics on synthetic signals --------------------------------------------------------------
+def test_lag_of_a_delayed_sine():
+    t = np.arange(4000) * DT
+    ref = np.sin(2 * np.pi * 2.0 * t)
+    for delay_ms in (0.0, 7.0, 23.5):
+        measured = np.sin(2 * np.pi * 2.0 * (t - delay_ms / 1000.0))
+        assert lag_ms(ref, measured, DT) == pytest.approx(delay_ms, abs=0.3)
+    ahead = np.sin(2 * np.pi * 2.0 * (t + 0.010))
+    assert lag_ms(ref, ahead, DT) == pytest.approx(-10.0, abs=0.3)
+
+
+def test_nrmse_of_a_known_error():
+    t = np.arange(5000) * DT
+    ref = 15.0 * np.sin(2 * np.pi * 1.0 * t)
+    m = tracking(ref, ref + 0.75, DT)
+    assert m['rmse'] == pytest.approx(0.75)
+    assert m['nrmse'] == pytest.approx(0.75 / 15.0)
+    noise = np.random.default_rng(1).normal(0.0, 0.3, t.size)
+    m = tracking(ref, ref + noise, DT)
+    assert m['rmse'] == pytest.approx(np.sqrt(np.mean(noise ** 2)))
+    assert m['nrmse'] == pytest.approx(m['rmse'] / (0.5 * np.ptp(ref)))
+
+
+def test_constant_reference_has_no_nrmse_and_no_lag():
+    ref = np.full(1000, 60.0)
+    m = tracking(ref, ref + 1.0, DT)
+    assert m['rmse'] == pytest.approx(1.0)
+    assert m['nrmse'] is None and m['lag_ms'] is None
+
+
+def test_non_finite_measurement_gives_no_metric():
+    ref = np.sin(np.arange(100) * 0.1)
+    bad = ref.copy()
+    bad[10] = np.nan
+    assert tracking(ref, bad, DT) == {'rmse': None, 'nrmse': None, 'lag_ms': None}
+
+
+def test_sine_response_of_a_known_gain_and_phase():
+    t = np.arange(3000) * DT
+    ref = 3.0 + np.sin(2 * np.pi * 4.0 * t)
+    measured = 0.5 * np.sin(2 * np.pi * 4.0 * t - np.radians(40.0)) - 2.0
+    gain, phase = sine_response(t, ref, measured, 4.0)
+    assert gain == pytest.approx(0.5, rel=1e-9)
+    assert phase == pytest.approx(-40.0, abs=1e-6)
+
+
+def test_bandwidth_analysis_finds_the_corner_of_a_first_order_lag():
+    from scipy import signal
+    freqs = [0.5, 1.0, 2.0, 4.0, 8.0, 16.0]
+    dwell = 2.0
+    t = np.arange(int(len(freqs) * dwell / DT)) * DT
+    idx = np.minimum((t // dwell).astype(int), len(freqs) - 1)
+    f = np.asarray(freqs)[idx]
+    ref = np.sin(2 * np.pi * f * (t - idx * dwell))
+    corner_hz = 5.0
+    b, a = signal.butter(1, corner_hz, fs=1.0 / DT)
+    measured = signal.lfilter(b, a, ref)
+    bw = bandwidth_analysis(t, ref, measured, freqs, dwell, 0.5)
+    assert bw['minus3db_hz'] == pytest.approx(corner_hz, rel=0.1)
+    gains = [row['gain_db'] for row in bw['response']]
+    assert gains == sorted(gains, reverse=True)
+
+
+def test_is_stable_on_synthetic_logs():
+    t = np.arange(4000) * DT
+    ref = 15.0 * np.sin(2 * np.pi * 1.0 * t)
+    sel = np.ones(t.size, bool)
+    good = {'torque_ref_nm': ref, 'torque_nm': ref + 0.2 * np.sin(2 * np.pi * 1.0 * t + 0.3)}
+    assert is_stable(good, sel, DT)
+    growing = {'torque_ref_nm': ref, 'torque_nm': ref + np.exp(t) * np.sin(2 * np.pi * 9 * t)}
+    assert not is_stable(growing, sel, DT)
+    ringing = {'torque_ref_nm': ref, 'torque_nm': ref + 3.0 * np.sin(2 * np.pi * 17.0 * t)}
+    assert not is_stable(ringing, sel, DT)
+    with_nan = dict(good, torque_nm=np.where(t > 2.0, np.nan, good['torque_nm']))
+    assert not is_stable(with_nan, sel, DT)
