@@ -428,7 +428,7 @@ def load_parameter_file(path: str | Path) -> dict[str, Any]:
     except OSError as e:
         raise ParameterError(f'{path}: cannot read parameter file ({e.strerror})') from e
     except yaml.YAMLError as e:
-        raise ParameterError(f'{path}: not valid YAML ({e})') from e
+        raise ParameterError(f'{path}: not valid YAML ({" ".join(str(e).split())})') from e
     if tree is None:
         return {}
     if not isinstance(tree, Mapping):

@@ -264,7 +264,7 @@ def load_scenario(path: str | Path) -> Scenario:
     except OSError as e:
         raise ScenarioError(f'{path}: cannot read scenario file ({e.strerror})') from e
     except yaml.YAMLError as e:
-        raise ScenarioError(f'{path}: not valid YAML ({e})') from e
+        raise ScenarioError(f'{path}: not valid YAML ({" ".join(str(e).split())})') from e
     if not isinstance(raw, Mapping):
         raise ScenarioError(f'{path}: a scenario file must be a mapping with keys '
                             f'{sorted(_SCENARIO_KEYS)}')
