@@ -156,6 +156,10 @@ def draw_truth(nominal_a: MuscleParams, nominal_b: MuscleParams, valve_time_cons
     return out
 
 
+#: Makes a NamedTuple without its Python-level __new__ (a third of its cost per sample).
+_new_tuple = tuple.__new__
+
+
 @dataclass
 class _Valve:
     """State of one valve and the air in its muscle."""
@@ -208,7 +212,7 @@ class Twin:
             v.delay = deque([p0] * self._delay_steps)
             self._valves.append(v)
         self._rng = np.random.default_rng([c.seed, 0x5E05])
-        self._noise = np.empty(0)
+        self._noise = []            # a block of standard normal draws, as floats
         self._noise_i = 0
         self._forces = self._muscle_forces()
 
@@ -323,12 +327,13 @@ class Twin:
 
     # -- sensors and truth ------------------------------------------------------------------
     def _gauss(self) -> float:
-        if self._noise_i >= self._noise.size:
-            self._noise = self._rng.standard_normal(self._NOISE_BLOCK)
+        if self._noise_i >= len(self._noise):
+            # a list of floats: indexing it is cheaper than making a numpy scalar per draw
+            self._noise = self._rng.standard_normal(self._NOISE_BLOCK).tolist()
             self._noise_i = 0
         x = self._noise[self._noise_i]
         self._noise_i += 1
-        return float(x)
+        return x
 
     def read_angle(self) -> float:
         """The encoder reading alone (rad, quantised)."""
@@ -339,14 +344,21 @@ class Twin:
         """One sensor sample at the present time."""
         c = self.config
         fa, fb = self._forces
-        return Measurement(
+        i = self._noise_i
+        noise = self._noise
+        if i + 4 <= len(noise):             # the four draws of _gauss(), in the same order
+            self._noise_i = i + 4
+            n_fa, n_fb, n_pa, n_pb = noise[i], noise[i + 1], noise[i + 2], noise[i + 3]
+        else:
+            n_fa, n_fb, n_pa, n_pb = self._gauss(), self._gauss(), self._gauss(), self._gauss()
+        return _new_tuple(Measurement, (
             self.time_s,
             self.read_angle(),
-            fa + c.force_bias_a_n + c.force_noise_n * self._gauss(),
-            fb + c.force_bias_b_n + c.force_noise_n * self._gauss(),
-            self._valves[0].pressure_pa + c.pressure_noise_pa * self._gauss(),
-            self._valves[1].pressure_pa + c.pressure_noise_pa * self._gauss(),
-        )
+            fa + c.force_bias_a_n + c.force_noise_n * n_fa,
+            fb + c.force_bias_b_n + c.force_noise_n * n_fb,
+            self._valves[0].pressure_pa + c.pressure_noise_pa * n_pa,
+            self._valves[1].pressure_pa + c.pressure_noise_pa * n_pb,
+        ))
 
     def true_stiffness(self) -> float:
         """Intrinsic joint stiffness -dT/dtheta of the twin at constant air mass, N m/rad.
@@ -357,20 +369,26 @@ class Twin:
         c = self.config
         g = self.geometry
         la, lb = g.lengths(self.theta_rad)
+        # terms() at the lengths and rates of the last substep: usually its last result again
+        rate = g.pulley_radius_m * self.theta_rate_rad_s
+        beta_a, phi_a, _, psi_a, vol_a, dvol_a, _ = self.muscle_a.terms(la, -rate)
+        beta_b, phi_b, _, psi_b, vol_b, dvol_b, _ = self.muscle_b.terms(lb, rate)
+        npoly, atm = c.polytropic_index, c.atmosphere_pa
         total = 0.0
-        for model, length, valve in ((self.muscle_a, la, self._valves[0]),
-                                     (self.muscle_b, lb, self._valves[1])):
-            p = valve.pressure_pa
-            dp_dl = -c.polytropic_index * (p + c.atmosphere_pa) * model.dvolume(length) / model.volume(length)
-            total += p * model.phi(length) + dp_dl * model.beta(length) - model.psi(length)
+        p = self._valves[0].pressure_pa
+        dp_dl = -npoly * (p + atm) * dvol_a / vol_a
+        total += p * phi_a + dp_dl * beta_a - psi_a
+        p = self._valves[1].pressure_pa
+        dp_dl = -npoly * (p + atm) * dvol_b / vol_b
+        total += p * phi_b + dp_dl * beta_b - psi_b
         return g.pulley_radius_m ** 2 * total
 
     def truth(self) -> TrueState:
         """Ground truth at the present time."""
         fa, fb = self._forces
-        return TrueState(self.time_s, self.theta_rad, self.theta_rate_rad_s, fa, fb,
-                         self._valves[0].pressure_pa, self._valves[1].pressure_pa,
-                         self.geometry.torque(fa, fb), self.true_stiffness())
+        return _new_tuple(TrueState, (self.time_s, self.theta_rad, self.theta_rate_rad_s, fa, fb,
+                                      self._valves[0].pressure_pa, self._valves[1].pressure_pa,
+                                      self.geometry.torque(fa, fb), self.true_stiffness()))
 
     @property
     def pressures_pa(self) -> tuple[float, float]:
