@@ -202,8 +202,12 @@ class HardwareInterface(Node):
             self._safe_from = self._last_written
         if was != state:
             self._publish_state()
-            log = self.get_logger().error if state == FAULT else self.get_logger().info
-            log(f'{was} -> {state}' + (f': {reason}' if reason else ''))
+            text = f'{was} -> {state}' + (f': {reason}' if reason else '')
+            # rclpy fixes a call site's severity at its first call: one site per severity
+            if state == FAULT:
+                self.get_logger().error(text)
+            else:
+                self.get_logger().info(text)
 
     def _fresh(self, i: int) -> bool:
         c = self._cmd[i]
@@ -467,15 +471,15 @@ class HardwareInterface(Node):
             ns = self.get_clock().now().nanoseconds
         if self._sample_ns is not None and ns <= self._sample_ns:
             ns = self._sample_ns + 1                         # stamps must identify samples
-        if not all_finite(m):
-            self.faults['sensor'] += 1
-            if self.state != FAULT:
-                self._enter_safe(FAULT, f'sensor: non-finite reading {tuple(m)}')
         # the commands in force over the period that ended at this sample: the last written
         for d in self.detector.step(m, *self._last_written):
             if self.state != FAULT:
                 self._enter_safe(FAULT, f'sensor fault {d.code} at {d.time_s:.6f} s: '
                                         f'{d.message}')
+        if not all_finite(m):
+            self.faults['sensor'] += 1
+            if self.state != FAULT:
+                self._enter_safe(FAULT, f'sensor: non-finite reading {tuple(m)}')
         theta = m.theta_rad
         if math.isfinite(theta):
             self._theta_rate = self.velocity.step(theta)
