@@ -1,0 +1,126 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""The parameter spec: config files against it, validation messages, cross-constraints."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+import yaml
+
+from pam_actuator.core.params import (
+    NODE_ONLY, SPEC, ParameterError, Settings, load_parameter_file, parse_override)
+
+REPO = Path(__file__).resolve().parent.parent
+CONFIG_FILES = sorted((REPO / 'config').glob('*.yaml'))
+
+
+def test_config_files_exist():
+    assert REPO / 'config' / 'pam_actuator.yaml' in CONFIG_FILES
+
+
+@pytest.mark.parametrize('path', CONFIG_FILES, ids=lambda p: p.name)
+def test_every_config_file_validates_against_the_spec(path):
+    tree = yaml.safe_load(path.read_text())
+    assert isinstance(tree, dict)
+    for node, section in tree.items():
+        assert 'ros__parameters' in section, f'{path}: {node} is not in the ROS 2 format'
+    values = load_parameter_file(path)
+    Settings(values)
+
+
+def test_default_config_is_the_spec_defaults():
+    values = load_parameter_file(REPO / 'config' / 'pam_actuator.yaml')
+    assert set(values) == set(SPEC), sorted(set(SPEC) ^ set(values))
+    for name, spec in SPEC.items():
+        assert values[name] == spec.default, name
+        assert type(values[name]) is type(spec.default), name
+
+
+def test_spec_defaults_are_within_their_ranges():
+    for name, spec in SPEC.items():
+        assert spec.validate(spec.default) == spec.default, name
+        assert spec.description and spec.unit is not None, name
+    Settings()
+
+
+@pytest.mark.parametrize('key, value, match', [
+    ('controller.xi', 0.5, r'controller.xi = 0.5: must be a finite number in \[1, 1e\+06\]'),
+    ('controller.alpha', 1.0, r'controller.alpha = 1.0: must be a finite number in \[0, 1\)'),
+    ('controller.kp', math.nan, r'controller.kp = nan'),
+    ('controller.kp', math.inf, r'controller.kp = inf'),
+    ('controller.type', 'pd', r"controller.type = 'pd': must be one of 'passivity'"),
+    ('twin.seed', 1.5, r'twin.seed = 1.5: must be an integer'),
+    ('twin.link_locked', 'maybe', r"twin.link_locked = 'maybe': must be true or false"),
+    ('limits.pressure_max_pa', 0.0, r'limits.pressure_max_pa = 0.0: .*\(0, 1e\+06\]'),
+])
+def test_bad_values_name_key_value_and_range(key, value, match):
+    with pytest.raises(ParameterError, match=match):
+        Settings({key: value})
+
+
+def test_unknown_key_is_refused_with_a_suggestion():
+    match = "unknown parameter 'controller.kpp'.*'controller.kp'"
+    with pytest.raises(ParameterError, match=match):
+        Settings({'controller.kpp': 1.0})
+
+
+@pytest.mark.parametrize('values, match', [
+    ({'controller.td_s': 0.08, 'controller.ti_s': 0.08}, r'controller.td_s = 0.08: must be < '
+     r'controller.ti_s = 0.08 \(eq. 31: 0 <= T_D < T_I\)'),
+    ({'controller.td_s': 0.2}, r'controller.td_s = 0.2: must be < controller.ti_s'),
+    ({'controller.alpha': 0.0}, r'controller.alpha = 0.0: must be in \(0, 1\) when'),
+    ({'limits.stiffness_min_nm_per_rad': 100.0, 'limits.stiffness_max_nm_per_rad': 100.0},
+     r'limits.stiffness_min_nm_per_rad = 100.0: must be <'),
+])
+def test_cross_constraints_of_eq31_and_limits(values, match):
+    with pytest.raises(ParameterError, match=match):
+        Settings(values)
+
+
+def test_parse_override():
+    assert parse_override('controller.kp=0.8') == ('controller.kp', 0.8)
+    assert parse_override('twin.link_locked=false') == ('twin.link_locked', False)
+    assert parse_override('controller.type=pid') == ('controller.type', 'pid')
+    assert parse_override('twin.seed=4') == ('twin.seed', 4)
+    with pytest.raises(ParameterError, match='expected KEY=VALUE'):
+        parse_override('controller.kp')
+    with pytest.raises(ParameterError, match="unknown parameter 'kp'"):
+        parse_override('kp=1')
+    with pytest.raises(ParameterError, match='controller.kp = nan'):
+        parse_override('controller.kp=.nan')
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    """A parameter file with ``text``."""
+    path = tmp_path / 'params.yaml'
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize('text, match', [
+    ('/**:\n  ros__parameters:\n    controller:\n      kq: 1\n',
+     "unknown parameter 'controller.kq'"),
+    ('/**:\n  ros__parameters:\n    controller:\n      kp: .nan\n', 'controller.kp = nan'),
+    ('/**:\n  ros__parameters:\n    twin:\n      truth_spread: 0.9\n',
+     r'twin.truth_spread = 0.9: must be a finite number in \[0, 0.5\]'),
+    ('controller:\n  kp: [1\n', 'not valid YAML'),
+    ('- 1\n', 'expected a mapping at the top level'),
+    ('/**:\n  ros__parameters:\n    a: 1\nnode: {x: 1}\n',
+     "section 'node' has no ros__parameters"),
+])
+def test_bad_parameter_files_are_refused_by_name(tmp_path, text, match):
+    path = write(tmp_path, text)
+    with pytest.raises(ParameterError, match=match) as info:
+        load_parameter_file(path)
+    assert str(path) in str(info.value) and '\n' not in str(info.value)
+
+
+def test_parameter_file_sections_merge_and_node_only_names_are_ignored(tmp_path):
+    path = write(tmp_path, '/**:\n  ros__parameters:\n    controller: {kp: 0.7}\n'
+                 'force_controller:\n  ros__parameters:\n    controller: {kp: 0.9}\n'
+                 '    muscle: a\n')
+    assert 'muscle' in NODE_ONLY
+    assert load_parameter_file(path) == {'controller.kp': 0.9}
+    assert Settings.from_files([path], {'controller.ti_s': 0.1})['controller.kp'] == 0.9

@@ -1,0 +1,141 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""``pam-actuator experiment``: bad input refused on one line, exit 2, nothing written."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from pam_actuator import cli
+
+REPO = Path(__file__).resolve().parent.parent
+
+BAD_RUNS = [
+    ('bad --set value', ['--set', 'controller.kp=abc'], 'controller.kp'),
+    ('--set without =', ['--set', 'controller.kp'], 'expected KEY=VALUE'),
+    ('unknown key', ['--set', 'controller.gain=1'], "unknown parameter 'controller.gain'"),
+    ('non-finite value', ['--set', 'twin.tip_mass_kg=.inf'], 'twin.tip_mass_kg = inf'),
+    ('T_D >= T_I', ['--set', 'controller.td_s=0.08', '--set', 'controller.ti_s=0.08'],
+     'controller.td_s = 0.08: must be < controller.ti_s = 0.08'),
+    ('Xi < 1', ['--set', 'controller.xi=0.9'], r'controller.xi = 0.9: must be a finite number'),
+    ('alpha >= 1', ['--set', 'controller.alpha=1.0'], 'controller.alpha = 1.0: must be'),
+    ('negative T_D', ['--set', 'controller.td_s=-0.001'], 'controller.td_s = -0.001'),
+]
+
+
+def run_cli(capsys, argv):
+    """Run ``pam-actuator`` in-process: (exit code, stdout, stderr)."""
+    code = cli.main(argv)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def assert_refused(code, err, match, *outputs):
+    """Exit 2, one line on stderr naming the problem, no traceback, no output files."""
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith('pam-actuator experiment: error: ')
+    assert match in lines[0] or re.search(match, lines[0]), lines[0]
+    assert 'Traceback' not in err
+    for path in outputs:
+        assert not path.exists(), path
+        assert not path.parent.exists() or path.parent.is_dir()
+
+
+@pytest.mark.parametrize('what, args, match', BAD_RUNS, ids=[b[0] for b in BAD_RUNS])
+def test_bad_settings_are_refused(capsys, tmp_path, what, args, match):
+    out_json, out_png = tmp_path / 'out' / 'm.json', tmp_path / 'out' / 'p.png'
+    code, _, err = run_cli(capsys, ['experiment', 'torque_0p5hz', '--quiet', *args,
+                                    '--json', str(out_json), '--plot', str(out_png)])
+    assert_refused(code, err, match, out_json, out_png)
+    assert not (tmp_path / 'out').exists()
+
+
+@pytest.mark.parametrize('text, match', [
+    ('/**:\n  ros__parameters:\n    controller: {kq: 1}\n', "unknown parameter 'controller.kq'"),
+    ('/**:\n  ros__parameters:\n    controller: {xi: 0.2}\n', 'controller.xi = 0.2'),
+    ('/**:\n  ros__parameters:\n    controller: {kp: .nan}\n', 'controller.kp = nan'),
+    ('controller: {kp: [1\n', 'not valid YAML'),
+])
+def test_bad_params_file_is_refused(capsys, tmp_path, text, match):
+    params = tmp_path / 'bad.yaml'
+    params.write_text(text)
+    out_json = tmp_path / 'm.json'
+    code, _, err = run_cli(capsys, ['experiment', 'fig7', '--quiet', '--params', str(params),
+                                    '--json', str(out_json)])
+    assert_refused(code, err, match, out_json)
+    assert str(params) in err
+
+
+def test_missing_params_file_is_refused(capsys, tmp_path):
+    code, _, err = run_cli(capsys, ['experiment', 'fig7', '--params', str(tmp_path / 'no.yaml')])
+    assert_refused(code, err, 'cannot read parameter file')
+
+
+def test_bad_scenario_file_is_refused(capsys, tmp_path):
+    sc = tmp_path / 'sc.yaml'
+    sc.write_text('duration_s: 1\ntorque: {type: sine, amplitude: .nan, frequency_hz: 1}\n'
+                  'stiffness: 60\n')
+    out_json = tmp_path / 'm.json'
+    code, _, err = run_cli(capsys, ['experiment', str(sc), '--json', str(out_json)])
+    assert_refused(code, err, 'amplitude = nan', out_json)
+    code, _, err = run_cli(capsys, ['experiment', 'fig9'])
+    assert_refused(code, err, "scenario 'fig9'")
+
+
+def test_output_into_a_file_is_refused_before_running(capsys, tmp_path):
+    blocker = tmp_path / 'file'
+    blocker.write_text('x')
+    code, _, err = run_cli(capsys, ['experiment', 'torque_0p5hz', '--json',
+                                    str(blocker / 'm.json')])
+    assert_refused(code, err, 'is not a folder')
+
+
+def test_refusal_from_a_real_process_has_no_traceback(tmp_path):
+    out_json = tmp_path / 'm.json'
+    p = subprocess.run([sys.executable, '-m', 'pam_actuator.cli', 'experiment', 'fig7',
+                        '--quiet', '--set', 'controller.xi=0.5', '--json', str(out_json)],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert p.returncode == 2
+    assert len(p.stderr.strip().splitlines()) == 1 and 'Traceback' not in p.stderr
+    assert p.stdout == '' and not out_json.exists()
+
+
+def test_compare_prints_all_four_controllers(capsys, tmp_path):
+    sc = tmp_path / 'short.yaml'
+    sc.write_text('name: short\nduration_s: 1.2\nsettle_s: 0.4\n'
+                  'torque: {type: sine, amplitude: 10, frequency_hz: 2}\nstiffness: 60\n'
+                  'set: {twin.link_locked: true}\n')
+    out_json = tmp_path / 'cmp' / 'm.json'
+    code, out, err = run_cli(capsys, ['experiment', str(sc), '--compare', '--quiet',
+                                      '--json', str(out_json)])
+    assert code == 0, err
+    rows = [line.split()[0] for line in out.splitlines() if line.startswith('  ')]
+    for name in ('passivity', 'pid', 'pid_ff', 'leadlag'):
+        assert name in rows, out
+    data = json.loads(out_json.read_text())
+    assert data['scenario'] == 'short'
+    assert set(data['controllers']) == {'passivity', 'pid', 'pid_ff', 'leadlag'}
+    for m in data['controllers'].values():
+        assert isinstance(m['torque_nrmse'], float) and m['stable'] in (True, False)
+
+
+def test_example_scenario_runs_and_writes_json(capsys, tmp_path):
+    out_json = tmp_path / 'm.json'
+    scenario = REPO / 'scenarios' / 'stiffness_steps.yaml'
+    code, out, err = run_cli(capsys, ['experiment', str(scenario), '--quiet',
+                                      '--json', str(out_json)])
+    assert code == 0, err
+    m = json.loads(out_json.read_text())
+    assert m['scenario'] == 'stiffness_steps'
+    for key in ('torque_rmse', 'torque_nrmse', 'torque_lag_ms', 'stiffness_rmse',
+                'stiffness_nrmse', 'stable'):
+        assert key in m
+    assert m['torque_nrmse'] is None                  # constant torque reference
+    assert m['stiffness_nrmse'] < 0.5 and m['stable'] is True
