@@ -128,26 +128,38 @@ def run_scenario(scenario: Scenario, settings: Settings | None = None,
         float(stiffness_ref[0]))
     loop.twin.reset(pa0, pb0)
     hand = scenario.hand
-    rows = np.empty((n, len(LOG_KEYS)))
-    twin, geometry = loop.twin, loop.geometry
+    twin, geometry, step = loop.twin, loop.geometry, loop.step
     report_every = max(1, n // 50)
+    # The loop runs on plain floats and appends one tuple per period: numpy scalars from
+    # indexing the reference arrays would make every step's arithmetic numpy arithmetic, and
+    # a row assignment into an array costs more than the tuple.  Same values, same results.
+    torque_refs, stiffness_refs = torque_ref.tolist(), stiffness_ref.tolist()
+    if gravity:
+        tw = settings.section('twin')
+        # gravity_torque() with its constants taken out of the loop (same operations)
+        hold_nm = ((tw['link_mass_kg'] * tw['link_length_m'] / 2.0
+                    + tw['tip_mass_kg'] * tw['link_length_m']) * tw['gravity_mps2'])
+        horizontal_rad = tw['horizontal_angle_rad']
+    rows = []
+    append = rows.append
     for k in range(n):
-        tk = k * dt
         if hand:
-            twin.external_torque_nm = _hand_torque(hand, tk, twin.theta_rad,
+            twin.external_torque_nm = _hand_torque(hand, k * dt, twin.theta_rad,
                                                    twin.theta_rate_rad_s)
-        tr = torque_ref[k]
+        tr = torque_refs[k]
         if gravity:
-            tr = torque_ref[k] = gravity_torque(settings, twin.read_angle())
-        m, alloc, oa, ob, k_est = loop.step(tr, stiffness_ref[k])
+            tr = torque_refs[k] = hold_nm * math.cos(twin.read_angle() - horizontal_rad)
+        kr = stiffness_refs[k]
+        m, alloc, oa, ob, k_est = step(tr, kr)
         truth = twin.truth()
-        rows[k] = (m.time_s, tr, geometry.torque(m.force_a_n, m.force_b_n), stiffness_ref[k],
-                   k_est, truth.stiffness_nm_per_rad, alloc.force_a_n, m.force_a_n,
-                   alloc.force_b_n, m.force_b_n, m.pressure_a_pa, m.pressure_b_pa,
-                   oa.pressure_cmd_pa, ob.pressure_cmd_pa, m.theta_rad, truth.torque_nm,
-                   twin.external_torque_nm, float(alloc.saturated or oa.saturated or ob.saturated))
+        append((m.time_s, tr, geometry.torque(m.force_a_n, m.force_b_n), kr,
+                k_est, truth.stiffness_nm_per_rad, alloc.force_a_n, m.force_a_n,
+                alloc.force_b_n, m.force_b_n, m.pressure_a_pa, m.pressure_b_pa,
+                oa.pressure_cmd_pa, ob.pressure_cmd_pa, m.theta_rad, truth.torque_nm,
+                twin.external_torque_nm, float(alloc.saturated or oa.saturated or ob.saturated)))
         if progress is not None and k % report_every == 0:
             progress(k / n)
+    rows = np.array(rows, dtype=float).reshape(n, len(LOG_KEYS))
     log = {key: rows[:, i] for i, key in enumerate(LOG_KEYS)}
     log['saturated'] = log['saturated'] > 0.5
     metrics = scenario_metrics(log, scenario.settle_s, dt)
