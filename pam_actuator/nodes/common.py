@@ -139,6 +139,12 @@ def run_node(prog: str, factory: Callable[..., Any], argv: list[str] | None = No
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
+    except Exception:
+        # SIGINT/SIGTERM shut the context down; rclpy may then fail inside spin (RCLError
+        # "context is not valid") instead of raising ExternalShutdownException.
+        if rclpy.ok():
+            raise
+        code = 0
     finally:
         if node is not None:
             close = getattr(node, 'close', None)

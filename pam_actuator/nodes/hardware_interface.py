@@ -13,7 +13,8 @@ stamp; the next tick writes the newest answers.
   the twin's time, published on ``/clock`` before each sample, and the next tick happens as
   soon as both answers to the present sample are in (or after ``lockstep_patience_s`` of wall
   time, when the command watchdog then counts the missing answers).  While not enabled the
-  ticks are paced at the real-time rate.
+  ticks are paced at no more than the real-time rate, still behind the answers, so that the
+  answers are fresh when ``enable`` is asked.
 
 State machine (explicit, in place of a lifecycle node; published on ``hardware_state``):
 ``disabled`` (the start: valves in the safe state) -> ``enabled`` by the ``enable`` service
@@ -358,7 +359,15 @@ class HardwareInterface(Node):
                     self._patience_out = True
                     self._tick()
                 return
-            self._tick()
+            # Not enabled: paced at the real-time rate, but still behind the answers (so that
+            # they are fresh when enable is asked), with the same patience.
+            if self._answered():
+                self._patience_out = False
+                self._tick()
+            elif (self._patience_out or time.monotonic() - self._waiting_since
+                    > self.params['lockstep_patience_s']):
+                self._patience_out = True
+                self._tick()
         except Exception as e:
             self._callback_fault('timer', e)
 
@@ -571,6 +580,10 @@ class HardwareInterface(Node):
         if self._closed:
             return
         self._closed = True
+        wall = time.monotonic() - self._start_wall
+        self.get_logger().info(
+            f'{self._ticks} ticks in {wall:.3g} s wall ({self._ticks * self.dt_s / wall:.3g} '
+            f'simulated s per wall s), {self._overruns} periods over 1.5x the nominal')
         old = {}
         for sig in (signal.SIGINT, signal.SIGTERM):
             try:
@@ -597,6 +610,8 @@ class HardwareInterface(Node):
                 if not self.lockstep:
                     time.sleep(self.dt_s)
             self._safe_write(*final)
+            self.get_logger().info(f'shutdown: safe state {self._safe_mode} written last '
+                                   f'({final[0]:g}, {final[1]:g}) Pa')
             try:
                 self.driver.close()
             except Exception as e:
