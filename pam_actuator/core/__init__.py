@@ -1,3 +1,4 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
 """The math core of pam_actuator: numpy/scipy only, no ROS imports.
 
 Modules: :mod:`.model` (eq. 1-15), :mod:`.geometry` (eq. 3-6), :mod:`.allocator` (eq. 16-20),

@@ -1,3 +1,4 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
 """Joint torque and stiffness to the two muscle force references, eq. (4)-(20).
 
 Eq. (4) and (16) are linear in the force references once the lengths are known:
@@ -55,7 +56,8 @@ class Allocation(NamedTuple):
     @property
     def saturated(self) -> bool:
         """True if anything was clipped or the solution was degenerate."""
-        return self.torque_clipped or self.stiffness_clipped or self.degenerate or self.input_clipped
+        return (self.torque_clipped or self.stiffness_clipped or self.degenerate
+                or self.input_clipped)
 
 
 class AllocatorLimits(NamedTuple):

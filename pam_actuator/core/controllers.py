@@ -1,3 +1,4 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
 """Per-muscle force controllers: the passivity controller of eq. (28)-(31) and the baselines.
 
 All four share one structure (Fig. 4/5): a force command F_c is turned into a pressure command
@@ -141,7 +142,10 @@ class ForceController:
 
     @classmethod
     def from_settings(cls, settings, muscle: str, **changes) -> 'ForceController':
-        """Controller for muscle ``'a'`` or ``'b'`` from settings (``controller.*``, ``model.*``)."""
+        """Controller for muscle ``'a'`` or ``'b'`` from settings (``controller.*``, ``model.*``).
+
+        ``changes`` override fields of :class:`ControllerConfig`.
+        """
         if muscle not in ('a', 'b'):
             raise ValueError(f'muscle = {muscle!r}: must be one of a, b')
         model = MuscleModel(MuscleParams.from_mapping(settings.section(f'model.{muscle}')),

@@ -1,3 +1,4 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
 """The closed loop on the twin without ROS: allocator, two force controllers, twin.
 
 Per control period (the same order as the node suite in lockstep mode):

@@ -1,3 +1,4 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
 """Discretised linear filters: C(s) of eq. (31), PID, low-pass, differentiators.
 
 Continuous transfer functions are discretised once, at construction, by the bilinear (Tustin)
@@ -17,7 +18,8 @@ __all__ = ['Biquad', 'tustin', 'leadlag_tf', 'pid_tf', 'lowpass_tf', 'derivative
            'Differentiator']
 
 
-def tustin(num: Sequence[float], den: Sequence[float], dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+def tustin(num: Sequence[float], den: Sequence[float],
+           dt_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Tustin discretisation of num(s)/den(s) at sample time ``dt_s`` (s > 0).
 
     Returns ``(b, a)`` in powers of z^-1 with ``a[0] == 1``.

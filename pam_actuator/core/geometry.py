@@ -1,3 +1,4 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
 """Antagonistic pulley geometry, eq. (3)-(6), with one sign convention for twin and allocator.
 
 Signs (PAPER_NOTES, "Signs").  Eq. (3) as printed, ``L_a = L0a + r(theta - theta0)``, together

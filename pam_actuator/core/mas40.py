@@ -1,3 +1,4 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
 """Physically grounded constants of a Festo MAS-40 muscle, in the form of eq. (1).
 
 The paper gives no coefficient values.  These come from the Chou-Hannaford model of a braided
@@ -69,7 +70,8 @@ def mas40_params(nominal_length_m: float = 0.30, rest_diameter_m: float = 0.040,
     n = b * math.sin(theta0) / (math.pi * rest_diameter_m)
     c = 1.0 / (4.0 * math.pi * n * n)
     ln = nominal_length_m
-    k1, k3, k4, e5 = elastic_n_per_m, elastic_cubic_n_per_m3, elastic_quartic_n_per_m4, elastic_fractional
+    k1, k3, k4 = elastic_n_per_m, elastic_cubic_n_per_m3, elastic_quartic_n_per_m4
+    e5 = elastic_fractional
     # k1*d + k3*d^3 + k4*d^4 with d = ln - L, expanded in powers of L.
     eta0 = k1 * ln + k3 * ln ** 3 + k4 * ln ** 4 - e5 * ln ** (2.0 / 3.0)
     eta1 = -k1 - 3.0 * k3 * ln ** 2 - 4.0 * k4 * ln ** 3

@@ -1,3 +1,4 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
 """Tracking metrics of DESIGN.md: RMSE, NRMSE, lag, stability; bandwidth analysis.
 
 * RMSE is in the signal's unit.

@@ -1,3 +1,4 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
 """PAM force model, eq. (1)-(2), its length derivatives, eq. (9)-(15), and the volume polynomial.
 
 The force of one pneumatic artificial muscle is
@@ -97,7 +98,8 @@ class MuscleParams:
         for f in fields(self):
             value = getattr(self, f.name)
             if not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f'muscle coefficient {f.name} = {value!r}: must be a finite number')
+                raise ValueError(f'muscle coefficient {f.name} = {value!r}: '
+                                 'must be a finite number')
         if not self.lambda4 > 0.0:
             raise ValueError(f'muscle coefficient lambda4 = {self.lambda4!r}: must be > 0 (m/s)')
 
@@ -183,7 +185,8 @@ class MuscleModel:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.smoothing_velocity_mps) and self.smoothing_velocity_mps >= 0.0):
-            raise ValueError(f'smoothing_velocity_mps = {self.smoothing_velocity_mps!r}: must be >= 0')
+            raise ValueError(f'smoothing_velocity_mps = {self.smoothing_velocity_mps!r}: '
+                             'must be >= 0')
         if not (math.isfinite(self.zeta_pa) and self.zeta_pa > 0.0):
             raise ValueError(f'zeta_pa = {self.zeta_pa!r}: must be > 0 (Pa)')
         p = self.params

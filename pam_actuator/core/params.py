@@ -1,3 +1,4 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
 """The one parameter spec of pam_actuator: names, defaults, units, ranges, docs.
 
 Every tunable number lives here once.  The spec feeds
@@ -59,14 +60,16 @@ class ParamSpec:
         if self.kind is bool:
             return 'true or false'
         if self.kind is str:
-            return 'one of ' + ', '.join(repr(c) for c in self.choices) if self.choices else 'a string'
+            if not self.choices:
+                return 'a string'
+            return 'one of ' + ', '.join(repr(c) for c in self.choices)
         left = '(' if self.lo_open else '['
         right = ')' if self.hi_open else ']'
         kind = 'an integer' if self.kind is int else 'a finite number'
         return f'{kind} in {left}{_fmt(self.lo)}, {_fmt(self.hi)}{right}'
 
     def validate(self, value: Any) -> Any:
-        """Return ``value`` converted to this parameter's type, or raise :class:`ParameterError`."""
+        """Return ``value`` converted to this parameter's type, or raise ParameterError."""
         kind = self.kind
         if kind is bool:
             if isinstance(value, bool):
@@ -373,7 +376,8 @@ class Settings:
 
 def check_cross(values: Mapping[str, Any]) -> None:
     """Constraints between parameters (eq. 31 and the limits); raise :class:`ParameterError`."""
-    ti, td, alpha = values['controller.ti_s'], values['controller.td_s'], values['controller.alpha']
+    ti, td = values['controller.ti_s'], values['controller.td_s']
+    alpha = values['controller.alpha']
     if not td < ti:
         raise ParameterError(f'controller.td_s = {td!r}: must be < controller.ti_s = {ti!r} '
                              '(eq. 31: 0 <= T_D < T_I)')

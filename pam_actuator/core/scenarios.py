@@ -1,3 +1,4 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
 """Experiment scenarios: torque and stiffness reference profiles, built-in and from YAML.
 
 A reference is a sum of components, each one of
@@ -274,7 +275,8 @@ def load_scenario(path: str | Path) -> Scenario:
                             f'{sorted(_SCENARIO_KEYS)}')
     duration = raw.get('duration_s')
     if not _finite(duration) or not 0 < duration <= 3600:
-        raise ScenarioError(f'{path}: duration_s = {duration!r}: must be a number in (0, 3600] (s)')
+        raise ScenarioError(f'{path}: duration_s = {duration!r}: '
+                            'must be a number in (0, 3600] (s)')
     settle = raw.get('settle_s', 0.0)
     if not _finite(settle) or not 0 <= settle < duration:
         raise ScenarioError(f'{path}: settle_s = {settle!r}: must be a number in [0, duration_s)')

@@ -1,3 +1,4 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
 """Simulated twin of the actuator module: valves, muscles, link, sensors.
 
 The twin is a physics model with its own "true" parameters, drawn (seeded) around the nominal
@@ -309,9 +310,11 @@ class Twin:
                   - c.gravity_moment_kgm * c.gravity_mps2 * math.cos(th - c.horizontal_angle_rad))
         lim = c.joint_limit_rad
         if th > lim:
-            torque -= c.end_stop_stiffness_nm_per_rad * (th - lim) + c.end_stop_damping_nms_per_rad * om
+            torque -= (c.end_stop_stiffness_nm_per_rad * (th - lim)
+                       + c.end_stop_damping_nms_per_rad * om)
         elif th < -lim:
-            torque -= c.end_stop_stiffness_nm_per_rad * (th + lim) + c.end_stop_damping_nms_per_rad * om
+            torque -= (c.end_stop_stiffness_nm_per_rad * (th + lim)
+                       + c.end_stop_damping_nms_per_rad * om)
         tc = c.joint_coulomb_nm
         if om == 0.0 and abs(torque) <= tc:
             return                                           # sticking (Karnopp)
