@@ -210,3 +210,17 @@ def test_usage_errors(tmp_path, capsys):
                        str(tmp_path / 'x.yaml')], capsys)
     assert rc == 2 and 'no such file' in err
     assert not (tmp_path / 'x.yaml').exists()
+
+
+def test_write_profile_alone_for_the_real_module(tmp_path):
+    from pam_actuator.core.excitation import load_profile
+
+    path = tmp_path / 'profile.csv'
+    assert cli.main(['identify', '--write-profile', str(path), '--seed', '3',
+                     '--duration-s', '4']) == 0
+    t, pa, pb = load_profile(path)
+    assert t.size == 4000
+    p_max = Settings()['limits.pressure_max_pa']
+    assert 0.0 <= min(pa.min(), pb.min()) and max(pa.max(), pb.max()) <= p_max
+    # starts gently: no step to a high co-contraction when the module is switched on
+    assert max(pa[0], pb[0]) < 2.5e5

@@ -49,10 +49,11 @@ def add_parser(sub) -> None:
     p = sub.add_parser(
         'identify', help='fit a muscle\'s 14 constants of eq. (1) from data or from the twin',
         description='Fit mu0..2, eta0..5, lambda0..4 of eq. (1) for one muscle by separable '
-        'least squares, test them on test sets (error in %% of the force range), and write '
-        'them as a ROS 2 parameter file. DATA: CSV file or rosbag2 folder/file.')
+        'least squares, test them on test sets (error in % of the force range), and write '
+        'them as a ROS 2 parameter file. DATA: CSV file or rosbag2 folder/file. With only '
+        '--write-profile, write the excitation pressure profile for the real module and stop.')
     p.add_argument('data', metavar='DATA', nargs='?', help='training data: CSV or rosbag2')
-    p.add_argument('--muscle', choices=('a', 'b'), required=True, help='which muscle to fit')
+    p.add_argument('--muscle', choices=('a', 'b'), help='which muscle to fit (required to fit)')
     p.add_argument('-o', '--output', metavar='FILE.yaml',
                    help='write the identified constants (ROS 2 parameter-file format)')
     p.add_argument('--test', action='append', default=[], metavar='DATA',
@@ -68,7 +69,8 @@ def add_parser(sub) -> None:
     p.add_argument('--test-duration-s', type=float, default=TEST_DURATION_S,
                    help=f'twin test set length, s (default {TEST_DURATION_S:g})')
     p.add_argument('--write-profile', metavar='FILE.csv',
-                   help='also write the training pressure profile (to play on the real module)')
+                   help='write the pressure profile of --seed and --duration-s (to play on '
+                   'the real module); alone, without DATA or --from-twin, only that')
     p.add_argument('--min-force-n', type=float, default=MIN_FORCE_N,
                    help=f'drop samples below this measured force (slack), N (default '
                    f'{MIN_FORCE_N:g})')
@@ -117,6 +119,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
+    if args.write_profile and not args.from_twin and args.data is None:
+        return _write_profile_only(args)
+    if args.muscle is None:
+        raise _usage('--muscle a|b is required to fit')
     if args.from_twin == (args.data is not None):
         raise _usage('give either DATA (CSV or rosbag2) or --from-twin, not both or neither')
     if not args.from_twin and not args.output:
@@ -176,6 +182,23 @@ def _run(args: argparse.Namespace) -> int:
         from ..core.excitation import save_profile
         save_profile(profile, args.write_profile)
         print(f'pressure profile written to {args.write_profile}')
+    return 0
+
+
+def _write_profile_only(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from ..core.excitation import IDENTIFICATION, design_profile, save_profile
+
+    if not (math.isfinite(args.duration_s) and 1.0 <= args.duration_s <= 3600.0):
+        raise _usage(f'--duration-s = {args.duration_s!r}: must be in [1, 3600] s')
+    check_writable(args.write_profile, '--write-profile')
+    settings = settings_from_args(args).replace({'twin.link_locked': False})
+    profile = design_profile(settings, args.seed,
+                             dataclasses.replace(IDENTIFICATION, duration_s=args.duration_s))
+    save_profile(profile, args.write_profile)
+    print(f'pressure profile (seed {args.seed}, {args.duration_s:g} s) written to '
+          f'{args.write_profile}')
     return 0
 
 

@@ -7,7 +7,7 @@ already carries (the nominal constants are all one knows before identifying):
 
 * a target angle ``theta_d(t)``: random-phase sines at 0.05-1.5 Hz, peak ``angle_peak_rad``;
 * a co-contraction force ``F_c(t)``: random-phase sines at 0.05-0.3 Hz between
-  ``force_low_n`` and ``force_high_n``;
+  ``force_low_n`` and ``force_high_n``, faded in from and out to ``force_low_n``;
 * each muscle's pressure is the one that, by the nominal eq. (1) at rest, gives ``F_c`` (plus
   or minus half the gravity torque over r) at ``theta_d``: the joint's static equilibrium is
   then near ``theta_d`` whatever the co-contraction, so open-loop pressures keep the link off
@@ -167,6 +167,8 @@ def design_profile(settings: Settings, seed: int,
     mid = 0.5 * (config.force_low_n + config.force_high_n)
     half = 0.5 * (config.force_high_n - config.force_low_n)
     force_c = mid + half * _multisine(rng, t, config.cocontraction_band_hz, 3)
+    # start and end at the lowest co-contraction: no pressure step when a module starts
+    force_c = config.force_low_n + (force_c - config.force_low_n) * ramp
     geometry = Geometry.from_settings(settings)
     r = geometry.pulley_radius_m
     tw = settings.section('twin')
