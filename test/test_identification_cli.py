@@ -224,3 +224,29 @@ def test_write_profile_alone_for_the_real_module(tmp_path):
     assert 0.0 <= min(pa.min(), pb.min()) and max(pa.max(), pb.max()) <= p_max
     # starts gently: no step to a high co-contraction when the module is switched on
     assert max(pa[0], pb[0]) < 2.5e5
+
+
+def test_volume_csv_is_fitted_and_written(csvs, tmp_path):
+    from pam_actuator.core.mas40 import mas40_params
+
+    _, train, _ = csvs
+    p = mas40_params()
+    length = np.linspace(0.25, 0.29, 9)
+    volume = p.v0 + length * (p.v1 + length * (p.v2 + length * p.v3))
+    vol = tmp_path / 'volume.csv'
+    np.savetxt(vol, np.column_stack([length, volume]), delimiter=',',
+               header='length_m,volume_m3', comments='', fmt='%.12g')
+    out = tmp_path / 'a.yaml'
+    assert cli.main(['identify', str(train), '--muscle', 'a', '-o', str(out), '--volume',
+                     str(vol), '--quiet']) == 0
+    s = Settings(load_parameter_file(out))
+    x = 0.27
+    got = s['model.a.v0'] + x * (s['model.a.v1'] + x * (s['model.a.v2'] + x * s['model.a.v3']))
+    assert got == pytest.approx(p.v0 + x * (p.v1 + x * (p.v2 + x * p.v3)), rel=1e-6)
+    # litres instead of m^3: refused, nothing written
+    np.savetxt(vol, np.column_stack([length, volume * 1e3]), delimiter=',',
+               header='length_m,volume_m3', comments='', fmt='%.12g')
+    out2 = tmp_path / 'b.yaml'
+    assert cli.main(['identify', str(train), '--muscle', 'a', '-o', str(out2), '--volume',
+                     str(vol), '--quiet']) == 2
+    assert not out2.exists()
