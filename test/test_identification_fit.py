@@ -7,8 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pam_actuator.core.identification import (IdentificationError, error_stats, fit_muscle,
-                                              fit_volume, prepare_data, rate_from_length)
+from pam_actuator.core.identification import (IdentificationError, correlation_factor,
+                                              error_stats, fit_muscle, fit_volume, prepare_data,
+                                              rate_from_length)
 from pam_actuator.core.mas40 import mas40_params
 from pam_actuator.core.model import MuscleModel, MuscleParams
 
@@ -184,3 +185,15 @@ def test_volume_cubic_recovered():
         fit_volume(length, true * 1e3)
     with pytest.raises(IdentificationError, match='4 or more lengths'):
         fit_volume(length[:3], true[:3])
+
+
+def test_residual_correlation_factor():
+    rng = np.random.default_rng(12)
+    white = rng.standard_normal(20000)
+    assert correlation_factor(white) == pytest.approx(1.0, abs=0.1)
+    # AR(1) with phi = 0.9: the variance of a mean grows by (1 + phi)/(1 - phi) = 19
+    ar = np.empty_like(white)
+    ar[0] = white[0]
+    for k in range(1, ar.size):
+        ar[k] = 0.9 * ar[k - 1] + white[k]
+    assert correlation_factor(ar) == pytest.approx(19.0, rel=0.25)

@@ -325,6 +325,7 @@ def _report(args, side, fit, params, train, tests, volume, truth, vs) -> dict:
         'fit_time_s': fit.fit_time_s,
         'coefficients': {n: values[n] for n in COEFFICIENT_NAMES},
         'uncertainties': {n: fit.std[n] for n in COEFFICIENT_NAMES},
+        'residual_correlation_factor': fit.residual_correlation_factor,
         'warnings': list(fit.warnings),
         'train': error_stats(params, train, vs),
         'test_sets': [error_stats(params, d, vs) for d in tests],
@@ -349,7 +350,8 @@ def _print_report(r: dict) -> None:
     print(f'muscle {r["muscle"]}: lambda4 = {r["lambda4_mps"] * 1e3:.3g} mm/s, condition number '
           f'{r["condition_number"]:.3g}, rank {r["rank"]}, training residual '
           f'{r["residual_rms_n"]:.3g} N rms, fit {r["fit_time_s"]:.2f} s')
-    print('  constant        value      std')
+    print(f'  constant        value      std   (white residuals; residual correlation factor '
+          f'{r["residual_correlation_factor"]:.3g}: multiply std by its square root)')
     for n in COEFFICIENT_NAMES:
         print(f'  {n:<8} {r["coefficients"][n]:>+14.6g} {r["uncertainties"][n]:>10.3g}')
     if r['volume']:

@@ -51,7 +51,7 @@ from .model import (COEFFICIENT_NAMES, LINEAR_COEFFICIENT_NAMES, VOLUME_NAMES, M
 
 __all__ = ['IdentificationError', 'MuscleData', 'FitResult', 'VolumeFit', 'prepare_data',
            'rate_from_length', 'fit_muscle', 'error_stats', 'fit_volume', 'load_csv',
-           'load_volume_csv', 'MIN_SAMPLES']
+           'load_volume_csv', 'correlation_factor', 'MIN_SAMPLES']
 
 #: Fewest samples a fit accepts (after NaN rows and slack samples are dropped).
 MIN_SAMPLES = 200
@@ -201,7 +201,12 @@ class FitResult:
         The 14 constants (volume v0..v3 copied from the prior).
     std : dict
         One standard deviation per constant, same unit as the constant (from ``s^2 (J^T J)^+``,
-        white residuals assumed).
+        white residuals assumed; directions kept at the prior add none).
+    residual_correlation_factor : float >= 1
+        ``1 + 2 sum(rho_k)`` of the residual's autocorrelation (lags while rho_k > 0.05): by how
+        much time-correlated residuals (friction at reversals, slow model error) shrink the
+        number of independent samples.  Multiply ``std`` by its square root for a more honest
+        spread.
     condition_number : float
         Of the column-scaled 13-column regressor at the fitted lambda4.
     rank : int
@@ -222,6 +227,7 @@ class FitResult:
     n_samples: int
     fit_time_s: float
     warnings: list[str] = field(default_factory=list)
+    residual_correlation_factor: float = 1.0
 
     def relative_std(self) -> dict[str, float]:
         """std / |value| per constant (inf for a zero constant with nonzero std)."""
@@ -445,7 +451,27 @@ def fit_muscle(data: MuscleData, smoothing_velocity_mps: float = 0.005,
     report(1.0)
     return FitResult(params, std, cond, rank, float(np.sqrt(np.mean(resid ** 2))),
                      smoothing_velocity_mps, lambda4, len(data), time.perf_counter() - t0,
-                     warnings)
+                     warnings, correlation_factor(resid))
+
+
+def correlation_factor(residual: np.ndarray, threshold: float = 0.05,
+                       max_lag: int = 2000) -> float:
+    """``1 + 2 sum(rho_k)`` over the lags k >= 1 before the autocorrelation first drops below
+    ``threshold`` (at most ``max_lag``); 1 for white residuals."""
+    r = np.asarray(residual, float) - np.mean(residual)
+    n = r.size
+    if n < 4 or not np.any(r):
+        return 1.0
+    size = 1 << int(2 * n - 1).bit_length()
+    spec = np.fft.rfft(r, size)
+    acf = np.fft.irfft(spec * np.conj(spec), size)[:min(n, max_lag + 1)]
+    rho = acf / acf[0]
+    total = 0.0
+    for value in rho[1:]:
+        if value < threshold:
+            break
+        total += float(value)
+    return 1.0 + 2.0 * total
 
 
 def _uncertainties(problem: _Problem, params: MuscleParams, resid: np.ndarray, info: dict,
