@@ -33,36 +33,36 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope='session')
 def repo_root() -> Path:
-    """The repository root."""
+    """Return the repository root."""
     return REPO_ROOT
 
 
 @pytest.fixture(scope='session')
 def venv_bin() -> Path:
-    """The folder of the running interpreter's console scripts (the venv's bin/)."""
+    """Return the folder of the running interpreter's console scripts (the venv's bin/)."""
     return Path(sys.executable).parent
 
 
 @pytest.fixture
 def default_settings() -> Settings:
-    """Every parameter at its spec default."""
+    """Build settings with every parameter at its spec default."""
     return Settings()
 
 
 @pytest.fixture(scope='session')
 def nominal_model() -> MuscleModel:
-    """The controller's model of a MAS-40 muscle (smoothed sign, the spec's v_s and zeta)."""
+    """Build the controller's model of a MAS-40 muscle (smoothed sign, the spec's v_s and zeta)."""
     s = Settings()
     return MuscleModel(mas40_params(), s['model.friction_smoothing_mps'], s['model.zeta_pa'])
 
 
 @pytest.fixture(scope='session')
 def geometry() -> Geometry:
-    """The module's default pulley and muscle lengths."""
+    """Build the module's default pulley and muscle lengths."""
     return Geometry.from_settings(Settings())
 
 
 @pytest.fixture(scope='session')
 def allocator() -> Allocator:
-    """The allocator with every default (controller model, limits)."""
+    """Build the allocator with every default (controller model, limits)."""
     return Allocator.from_settings(Settings())

@@ -234,7 +234,7 @@ def test_torque_does_not_depend_on_the_stiffness_request(allocator, torque_nm, k
 
 # -- W_a + W_b = 0: stiffness that co-contraction cannot change -------------------------------
 def constant_beta_muscle(mu1: float = 0.0) -> MuscleModel:
-    """A muscle with constant beta and volume: U = 0 and W = Phi/beta = mu1/beta (eq. 17-18)."""
+    """Build a muscle with constant beta and volume: U = 0, W = Phi/beta = mu1/beta (eq. 17-18)."""
     d = mas40_params().as_dict()
     d.update(mu0=0.006, mu1=mu1, mu2=0.0, v0=5e-4, v1=0.0, v2=0.0, v3=0.0)
     return MuscleModel(MuscleParams(**d), 0.005)

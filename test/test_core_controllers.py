@@ -21,13 +21,13 @@ sample = st.tuples(any_finite, any_finite, any_finite, lengths, any_finite)
 
 
 def controller(kind: str, **changes) -> ForceController:
-    """Controller of muscle a with the defaults and the given type."""
+    """Build the controller of muscle a with the defaults and the given type."""
     return ForceController.from_settings(Settings({'controller.type': kind}), 'a', **changes)
 
 
 def steady(c: ForceController, n: int, force_ref_n: float = 1500.0,
            force_n: float = 1480.0) -> list:
-    """n periods at a fixed operating point (L = 0.27 m at rest, 3 bar)."""
+    """Run n periods at a fixed operating point (L = 0.27 m at rest, 3 bar)."""
     return [c.step(force_ref_n, force_n, 3e5, 0.27, 0.0) for _ in range(n)]
 
 

@@ -18,7 +18,7 @@ DT = 1e-3
 
 
 def short(name: str, duration_s: float = 2.5):
-    """A built-in scenario cut to ``duration_s`` (settling time kept)."""
+    """Cut a built-in scenario to ``duration_s`` (settling time kept)."""
     return dataclasses.replace(BUILTIN[name], duration_s=duration_s)
 
 

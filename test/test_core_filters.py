@@ -27,7 +27,7 @@ def run(filt: Biquad, x: np.ndarray) -> np.ndarray:
 
 
 def scipy_reference(num, den, dt_s, x):
-    """scipy's own bilinear discretisation and filtering of ``x``."""
+    """Discretise with scipy's own bilinear transform and filter ``x``."""
     b, a, _ = signal.cont2discrete((num, den), dt_s, method='bilinear')
     return signal.lfilter(np.ravel(b), a, x)
 

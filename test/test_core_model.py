@@ -26,13 +26,13 @@ def central(f, x: float, h: float) -> float:
 
 @pytest.fixture(scope='module')
 def exact() -> MuscleModel:
-    """The MAS-40 model with the exact sign of eq. (1)."""
+    """Build the MAS-40 model with the exact sign of eq. (1)."""
     return MuscleModel(mas40_params(), smoothing_velocity_mps=0.0)
 
 
 @pytest.fixture(scope='module')
 def smooth() -> MuscleModel:
-    """The MAS-40 model with a smoothed sign (v_s = 5 mm/s), as the controller uses it."""
+    """Build the MAS-40 model with a smoothed sign (v_s = 5 mm/s), as the controller uses it."""
     return MuscleModel(mas40_params(), smoothing_velocity_mps=0.005)
 
 

@@ -16,7 +16,7 @@ CORE = Path(pam_actuator.core.__file__).resolve().parent
 
 
 def is_ros(module: str) -> bool:
-    """True for rclpy, rosidl*, rcl*, ament*, and message/service/interface packages."""
+    """Tell whether a module is ROS: rclpy, rosidl*, rcl*, message/service/interface packages."""
     top = module.split('.')[0]
     return (top in ('rclpy', 'rcl', 'rmw', 'launch', 'launch_ros', 'rosbag2_py',
                     'ament_index_python')

@@ -93,7 +93,7 @@ def test_parse_override():
 
 
 def write(tmp_path: Path, text: str) -> Path:
-    """A parameter file with ``text``."""
+    """Write a parameter file with ``text``."""
     path = tmp_path / 'params.yaml'
     path.write_text(text)
     return path

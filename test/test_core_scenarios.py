@@ -19,7 +19,7 @@ EXAMPLES = sorted((REPO / 'scenarios').glob('*.yaml'))
 
 
 def write(tmp_path: Path, text: str, name: str = 'case.yaml') -> Path:
-    """A scenario file with ``text`` (dedented)."""
+    """Write a scenario file with ``text`` (dedented)."""
     path = tmp_path / name
     path.write_text(textwrap.dedent(text))
     return path

@@ -18,7 +18,7 @@ DT = 1e-3
 
 
 def twin(**values) -> Twin:
-    """A twin from the defaults with some parameters changed."""
+    """Build a twin from the defaults with some parameters changed."""
     return Twin.from_settings(Settings(values))
 
 

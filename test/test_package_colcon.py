@@ -48,7 +48,7 @@ def colcon_install(tmp_path_factory, venv_bin):
 
 
 def site_packages(prefix: Path) -> Path:
-    """The install prefix's site-packages folder."""
+    """Return the install prefix's site-packages folder."""
     found = sorted(prefix.glob('lib/python3*/site-packages'))
     assert found, f'no site-packages under {prefix}'
     return found[0]
@@ -94,7 +94,7 @@ def test_installed_executable_runs(colcon_install, tmp_path, venv_bin):
 
 
 def package_xml() -> ET.Element:
-    """The parsed package.xml (raises on malformed XML)."""
+    """Parse package.xml (raises on malformed XML)."""
     return ET.parse(REPO / 'package.xml').getroot()
 
 
@@ -127,7 +127,7 @@ def imported_top_levels(folder: Path) -> dict[str, str]:
 
 
 def required_key(top: str) -> str | None:
-    """The package.xml dependency an import needs; None for the standard library and ourselves."""
+    """Return the package.xml dependency of an import (None: standard library, ourselves)."""
     if top in sys.stdlib_module_names or top in (PACKAGE, '__future__'):
         return None
     if top in ROSDEP_KEYS:
