@@ -284,3 +284,16 @@ def test_scaled_scales_whole_groups():
     assert s.lambda4 == pytest.approx(0.5 * base.lambda4)
     assert m1.friction(0.3) == pytest.approx(
         1.2 * MuscleModel(base.scaled(stribeck=0.5), 0.0).friction(0.3))
+
+
+@pytest.mark.parametrize('smoothing_mps', (0.0, 0.005))
+def test_terms_equal_the_single_term_methods(smoothing_mps):
+    # terms() is the control loop's one-pass form; it keeps its last result, so ask in an order
+    # that repeats and alternates (L, L') to catch a stale memo.
+    m = MuscleModel(mas40_params(), smoothing_velocity_mps=smoothing_mps)
+    order = [(x, v) for x in LENGTHS_M for v in RATES_MPS]
+    order = order + order[::-1] + [order[0], order[0], order[1], order[0]]
+    for x, v in order:
+        expected = (m.beta(x), m.phi(x), m.gamma(x, v), m.psi(x), m.volume(x), m.dvolume(x),
+                    m.dfriction(v))
+        assert m.terms(x, v) == pytest.approx(expected, rel=1e-14, abs=1e-12), (x, v)
