@@ -1,0 +1,368 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""ROS-level benchmarks: the node suite's loop latency against the transport's floor, deadline
+misses, CPU per node, and how many joints one machine carries.
+
+Every figure comes from the pressure commands as they arrive at a subscriber in a separate
+process (this one), on the same topics and with the same QoS as ``hardware_interface``'s
+subscriptions: each command carries the stamp of the sensor sample it answers (the node clock
+when ``hardware_interface`` took the sample, just before publishing it), and its arrival is
+read from the same clock (``CLOCK_REALTIME``, the ROS clock without sim time).
+
+* loop latency of a sample: the later of its two commands' arrival (the middleware's
+  receive timestamp) minus its stamp;
+* a control period (from one ``joint_states`` stamp, a tick of ``hardware_interface``, to the
+  next) is met when a fresh command (one answering a newer sample than any before it)
+  arrived in it for each muscle: otherwise ``hardware_interface`` writes the previous
+  command once more.  The periods are counted on the wall clock over the window (window /
+  period), so ticks the timer never made count as misses too;
+* the floor: the same message pattern through bare rclpy relays (:mod:`.relay`), run at the
+  same time as the suite, in its own namespace, and measured the same way.
+
+Children run in their own process groups (:mod:`pam_actuator.tools.suite`), in a ROS domain of
+their own on this host only, and are stopped (SIGINT, SIGTERM, SIGKILL) whatever happens.
+"""
+
+from __future__ import annotations
+
+import bisect
+import os
+import statistics
+import struct
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Callable, Sequence
+
+from .. import topics
+
+__all__ = ['prepare_environment', 'Observer', 'analyse', 'side_by_side', 'suite_alone',
+           'max_joints', 'SUITE_NODES']
+
+#: The suite's processes, by the names used in ``cpu_percent_per_node``.
+SUITE_NODES = ('hardware_interface', 'force_controller_a', 'force_controller_b', 'allocator')
+#: Time the children may take to start and answer their first samples, s.
+STARTUP_TIMEOUT_S = 90.0
+#: Time after the first answers before the measurement starts (discovery settles), s.
+WARMUP_S = 1.0
+
+
+def prepare_environment() -> dict:
+    """Put this process (and so its children) in a ROS domain of its own on this host only.
+
+    ``ROS_DOMAIN_ID`` and ``ROS_AUTOMATIC_DISCOVERY_RANGE`` are kept when already set, else
+    a domain in [120, 219] is drawn from the process id and discovery is kept to localhost.
+    """
+    os.environ.setdefault('ROS_DOMAIN_ID', str(120 + os.getpid() % 100))
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    return {'ros_domain_id': int(os.environ['ROS_DOMAIN_ID']),
+            'discovery_range': os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}
+
+
+# -- children -------------------------------------------------------------------------------
+def _suite_children(namespace: str, rate_hz: float) -> list[tuple[str, list[str]]]:
+    from ..commands.bringup import default_params_file
+    from ..tools.suite import NODE_NAMES, find_executable, ros_args
+
+    default = default_params_file()
+    files = [str(default)] if default else []
+    rate = {'controller.rate_hz': float(rate_hz)}
+    out = [('hardware_interface', [find_executable('hardware_interface')] + ros_args(
+        namespace, NODE_NAMES['hardware_interface'], files, dict(rate, auto_enable=True)))]
+    for m in 'ab':
+        name = f'force_controller_{m}'
+        out.append((name, [find_executable('force_controller')] + ros_args(
+            namespace, NODE_NAMES[name], files, dict(rate, muscle=m))))
+    out.append(('allocator', [find_executable('allocator')] + ros_args(
+        namespace, NODE_NAMES['allocator'], files, rate)))
+    return out
+
+
+def _floor_children(namespace: str, rate_hz: float) -> list[tuple[str, list[str]]]:
+    base = [sys.executable, '-m', 'pam_actuator.bench.relay']
+    ros = ['--ros-args', '-r', f'__ns:={namespace}']
+    return [('floor_source', base + ['source', '--rate-hz', repr(float(rate_hz))] + ros),
+            ('floor_allocator', base + ['allocator'] + ros),
+            ('floor_controller_a', base + ['controller', '--muscle', 'a'] + ros),
+            ('floor_controller_b', base + ['controller', '--muscle', 'b'] + ros)]
+
+
+def _cpu_ticks(pid: int) -> int | None:
+    """utime + stime of a process, clock ticks (Linux /proc), or None."""
+    try:
+        with open(f'/proc/{pid}/stat', encoding='ascii') as f:
+            fields = f.read().rsplit(')', 1)[1].split()
+        return int(fields[11]) + int(fields[12])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+# -- the observer ---------------------------------------------------------------------------
+def _stamp_ns(raw: bytes) -> int:
+    """Header stamp of a serialized message whose first field is std_msgs/Header, ns."""
+    little = raw[1] == 1                     # CDR encapsulation: 0x0001 little, 0x0000 big
+    sec, nanosec = struct.unpack_from('<iI' if little else '>iI', raw, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+class Observer:
+    """Subscribes the pressure commands of some namespaces and notes (stamp, arrival) pairs.
+
+    Parameters
+    ----------
+    context : rclpy.context.Context
+    namespaces : sequence of str
+        Absolute namespaces of suites or floors, e.g. ``/bench_suite``.
+    """
+
+    def __init__(self, context, namespaces: Sequence[str]) -> None:
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from sensor_msgs.msg import FluidPressure, JointState
+        from std_msgs.msg import String
+
+        from ..nodes.common import qos_latched
+
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        # reliable and volatile as hardware_interface's subscriptions (qos_command); a deep
+        # history so that a busy moment here drops nothing: the arrival is the middleware's
+        # receive time, not the time this process gets to the callback
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.node = Node('bench_observer', context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.arrivals: dict[str, dict[str, list]] = {}
+        #: Stamps of the samples (ticks) per namespace, ns.
+        self.ticks: dict[str, list] = {}
+        #: hardware_state values seen per namespace (the suites only).
+        self.states: dict[str, list] = {}
+        for ns in namespaces:
+            self.arrivals[ns] = {}
+            ticks: list = []
+            self.ticks[ns] = ticks
+            self.node.create_subscription(
+                JointState, f'{ns.rstrip("/")}/{topics.JOINT_STATES}',
+                lambda raw, ticks=ticks: ticks.append(_stamp_ns(raw)), qos, raw=True)
+            states: list = []
+            self.states[ns] = states
+            self.node.create_subscription(
+                String, f'{ns.rstrip("/")}/{topics.HARDWARE_STATE}',
+                lambda msg, states=states: states.append(msg.data), qos_latched())
+            for m in 'ab':
+                log: list = []
+                self.arrivals[ns][m] = log
+                topic = f'{ns.rstrip("/")}/{topics.pressure_command(m)}'
+
+                def on_raw(raw, info, log=log) -> None:
+                    log.append((_stamp_ns(raw), info['received_timestamp']))
+                self.node.create_subscription(FluidPressure, topic, on_raw, qos, raw=True)
+
+    def spin_until(self, done: Callable[[], bool], timeout_s: float) -> bool:
+        """Spin until ``done()`` or the timeout; True if done."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+            if done():
+                return True
+        return False
+
+    def answering(self) -> bool:
+        """Every namespace has answered on both commands."""
+        return all(log for per_ns in self.arrivals.values() for log in per_ns.values())
+
+    def clear(self) -> None:
+        """Forget everything seen so far."""
+        for per_ns in self.arrivals.values():
+            for log in per_ns.values():
+                log.clear()
+        for ticks in self.ticks.values():
+            ticks.clear()
+
+    def close(self) -> None:
+        """Destroy the node."""
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+
+
+def _percentile(values: list[float], q: float) -> float | None:
+    if not values:
+        return None
+    values = sorted(values)
+    k = min(len(values) - 1, max(0, int(round(q / 100.0 * (len(values) - 1)))))
+    return values[k]
+
+
+def analyse(arrivals_a: list, arrivals_b: list, ticks_ns: list, rate_hz: float,
+            window_ns: tuple[int, int]) -> dict:
+    """Latency percentiles (us) and the deadline-miss fraction of one namespace.
+
+    Parameters
+    ----------
+    arrivals_a, arrivals_b : list of (stamp ns, arrival ns)
+        The commands of muscle a and b as observed.
+    ticks_ns : list of int
+        Stamps of the samples (the ticks of the loop), ns.
+    rate_hz : float > 0
+        The control rate.
+    window_ns : (start, end)
+        Samples stamped in this wall-clock window count; the periods are counted over it.
+    """
+    t0, t1 = window_ns
+    dt_ns = 1e9 / rate_hz
+    first: list[dict[int, int]] = [{}, {}]
+    fresh_times: list[list[int]] = [[], []]
+    for i, log in enumerate((arrivals_a, arrivals_b)):
+        newest = -1
+        for stamp, arrival in sorted(log, key=lambda x: x[1]):
+            if stamp > newest:                 # a fresh command: newer than any before it
+                newest = stamp
+                fresh_times[i].append(arrival)
+            if t0 <= stamp < t1 and stamp not in first[i]:
+                first[i][stamp] = arrival
+    both = sorted(set(first[0]) & set(first[1]))
+    latencies_us = [(max(first[0][s], first[1][s]) - s) * 1e-3 for s in both]
+    ticks = sorted({t for t in ticks_ns if t0 <= t < t1})
+    met = 0
+    for start, end in zip(ticks, ticks[1:]):
+        met += all(bisect.bisect_left(times, start) < bisect.bisect_left(times, end)
+                   for times in fresh_times)
+    periods = max(1, int(round((t1 - t0) / dt_ns)))
+    return {'latency_p50_us': _percentile(latencies_us, 50.0),
+            'latency_p99_us': _percentile(latencies_us, 99.0),
+            'samples': len(ticks),
+            'samples_answered': len(both),
+            'periods': periods,
+            'deadline_miss_fraction': min(1.0, max(0.0, 1.0 - met / periods))}
+
+
+# -- runs -----------------------------------------------------------------------------------
+def _run(groups: dict[str, list[tuple[str, list[str]]]], rates: dict[str, float],
+         duration_s: float, log_dir: Path) -> dict:
+    """Start every group's children, wait for answers, measure ``duration_s``, stop them.
+
+    Returns per namespace the :func:`analyse` figures and ``cpu_percent`` per child, plus
+    ``errors`` (children that ended early, or no answers in time).
+    """
+    from ..tools.rosutil import ros_context
+    from ..tools.suite import start_child, stop_children
+
+    children = []
+    result: dict = {'errors': []}
+    try:
+        # children first, before this process starts any DDS thread (fork safety)
+        for ns, group in groups.items():
+            for name, argv in group:
+                children.append((ns, start_child(f'{ns.strip("/")}_{name}', argv, log_dir,
+                                                 os.environ)))
+        with ros_context() as context:
+            observer = Observer(context, list(groups))
+            try:
+                ok = observer.spin_until(
+                    lambda: observer.answering() or any(c.poll() is not None
+                                                        for _, c in children),
+                    STARTUP_TIMEOUT_S)
+                dead = [c for _, c in children if c.poll() is not None]
+                if not ok or dead:
+                    result['errors'].append(
+                        'no answers within %g s' % STARTUP_TIMEOUT_S if not dead else
+                        'ended early: ' + ', '.join(f'{c.name} (exit {c.poll()}): '
+                                                    f'{c.log_tail(2)}' for c in dead))
+                    return result
+                observer.spin_until(lambda: False, WARMUP_S)
+                observer.clear()
+                ticks0 = {c.name: _cpu_ticks(c.pid) for _, c in children}
+                wall0 = time.monotonic()
+                t0 = time.time_ns()
+                observer.spin_until(lambda: False, duration_s)
+                t1 = time.time_ns()
+                wall = time.monotonic() - wall0
+                ticks1 = {c.name: _cpu_ticks(c.pid) for _, c in children}
+                # late arrivals of the window's last samples
+                observer.spin_until(lambda: False, 0.1)
+            finally:
+                observer.close()
+        hz = os.sysconf('SC_CLK_TCK')
+        for ns in groups:
+            res = analyse(observer.arrivals[ns]['a'], observer.arrivals[ns]['b'],
+                          observer.ticks[ns], rates[ns], (t0, t1))
+            res['hardware_states'] = sorted(set(observer.states[ns]))
+            res['cpu_percent'] = {}
+            for cns, c in children:
+                if cns == ns and ticks0[c.name] is not None and ticks1[c.name] is not None:
+                    short = c.name[len(ns.strip('/')) + 1:]
+                    used_s = (ticks1[c.name] - ticks0[c.name]) / hz
+                    res['cpu_percent'][short] = 100.0 * used_s / wall
+            result[ns] = res
+        dead = [c for _, c in children if c.poll() is not None]
+        if dead:
+            result['errors'].append('ended during the run: ' + ', '.join(c.name for c in dead))
+        return result
+    finally:
+        stop_children([c for _, c in children], sigint_wait_s=5.0, sigterm_wait_s=3.0)
+
+
+def _log_dir() -> Path:
+    return Path(tempfile.mkdtemp(prefix='pam_actuator_bench_'))
+
+
+def side_by_side(duration_s: float, rate_hz: float = 1000.0) -> dict:
+    """The suite and the bare relay at the same time: loop latency against the floor."""
+    suite, floor = '/bench_suite', '/bench_floor'
+    r = _run({suite: _suite_children(suite, rate_hz), floor: _floor_children(floor, rate_hz)},
+             {suite: rate_hz, floor: rate_hz}, duration_s, _log_dir())
+    out = {'errors': r['errors']}
+    if suite in r and floor in r:
+        s, f = r[suite], r[floor]
+        out.update({
+            'loop_latency_p50_us': s['latency_p50_us'],
+            'loop_latency_p99_us': s['latency_p99_us'],
+            'transport_floor_p50_us': f['latency_p50_us'],
+            'transport_floor_p99_us': f['latency_p99_us'],
+            'loop_latency_ratio': (s['latency_p50_us'] / f['latency_p50_us']
+                                   if s['latency_p50_us'] and f['latency_p50_us'] else None),
+            'side_by_side_deadline_miss_fraction': s['deadline_miss_fraction'],
+            'floor_deadline_miss_fraction': f['deadline_miss_fraction'],
+            'side_by_side_samples': s['samples_answered'],
+        })
+    return out
+
+
+def suite_alone(duration_s: float, rate_hz: float = 1000.0) -> dict:
+    """One suite alone: deadline misses and CPU per node."""
+    ns = '/bench_alone'
+    r = _run({ns: _suite_children(ns, rate_hz)}, {ns: rate_hz}, duration_s, _log_dir())
+    out = {'errors': r['errors']}
+    if ns in r:
+        s = r[ns]
+        out.update({'deadline_miss_fraction_1khz': s['deadline_miss_fraction'],
+                    'cpu_percent_per_node': s['cpu_percent'],
+                    'alone_loop_latency_p50_us': s['latency_p50_us'],
+                    'alone_loop_latency_p99_us': s['latency_p99_us'],
+                    'alone_periods': s['periods']})
+    return out
+
+
+def max_joints(duration_s: float, rate_hz: float = 500.0, limit: int = 4,
+               miss_limit: float = 0.01) -> dict:
+    """Suites in separate namespaces at once, 1, 2, ... until one misses more than 1 %."""
+    best = 0
+    trials = []
+    for k in range(1, limit + 1):
+        names = [f'/bench_joint{i}' for i in range(1, k + 1)]
+        r = _run({ns: _suite_children(ns, rate_hz) for ns in names},
+                 {ns: rate_hz for ns in names}, duration_s, _log_dir())
+        misses = [r[ns]['deadline_miss_fraction'] if ns in r else 1.0 for ns in names]
+        worst = max(misses)
+        trials.append({'joints': k, 'worst_deadline_miss_fraction': worst,
+                       'errors': r['errors']})
+        if worst > miss_limit or r['errors']:
+            break
+        best = k
+    return {'max_joints_500hz': best, 'max_joints_trials': trials}
+
+
+def median_or_none(values: list) -> float | None:
+    """Median of the values that are not None."""
+    values = [v for v in values if v is not None]
+    return statistics.median(values) if values else None

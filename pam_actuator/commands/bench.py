@@ -1,0 +1,180 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""``pam-actuator bench``: the cost of the control loop, its latency against the transport's
+floor, deadline misses, CPU per node, joints per machine, and the identification fit time.
+
+Phases, in this order (each can be skipped):
+
+``core``      step costs of the controller, allocator and twin; the offline loop's speed
+``latency``   the suite and a bare rclpy relay side by side at 1 kHz (separate processes)
+``deadline``  one suite alone at 1 kHz: deadline misses and CPU per node
+``joints``    1, 2, ... suites in separate namespaces at 500 Hz until one misses > 1 %
+``identify``  the fit of eq. (1) to 60 s of 1 kHz data of one muscle (one BLAS thread)
+
+``--quick`` shortens every duration (a smoke run, not a measurement).  Absolute times mean
+little without the machine: the output starts with nproc, the CPU model, Python and the load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+import time
+
+from .common import check_writable, fmt, write_json
+
+PHASES = ('core', 'latency', 'deadline', 'joints', 'identify')
+
+#: (key, target text, test) of the table; None: reported, no target.
+TARGETS = (
+    ('controller_step_us', '<= 20', lambda v: v <= 20.0),
+    ('allocator_step_us', '<= 30', lambda v: v <= 30.0),
+    ('twin_step_us', '<= 30', lambda v: v <= 30.0),
+    ('offline_realtime_factor', '>= 50', lambda v: v >= 50.0),
+    ('loop_latency_p50_us', '-', None),
+    ('loop_latency_p99_us', '-', None),
+    ('transport_floor_p50_us', '-', None),
+    ('loop_latency_ratio', '<= 1.5', lambda v: v <= 1.5),
+    ('deadline_miss_fraction_1khz', '<= 0.01', lambda v: v <= 0.01),
+    ('cpu_percent_per_node', 'reported', None),
+    ('max_joints_500hz', '>= 2', lambda v: v >= 2),
+    ('identify_fit_s', '<= 10', lambda v: v <= 10.0),
+)
+
+#: Durations (s) of the full run and of --quick.
+DURATIONS = {
+    False: {'steps': 5000, 'offline_s': 12.0, 'latency_s': 10.0, 'deadline_s': 30.0,
+            'joints_s': 10.0, 'joints_limit': 4, 'identify_s': 60.0, 'identify_repeat': 3},
+    True: {'steps': 300, 'offline_s': 1.0, 'latency_s': 1.0, 'deadline_s': 1.0,
+           'joints_s': 1.0, 'joints_limit': 1, 'identify_s': 5.0, 'identify_repeat': 1},
+}
+
+
+def add_parser(sub) -> None:
+    """Register the subcommand."""
+    p = sub.add_parser('bench', help='benchmarks: step costs, offline speed, loop latency, '
+                       'deadline misses, joints per machine',
+                       description=__doc__.split('\n\n')[0].replace('``', ''))
+    p.add_argument('--quick', action='store_true',
+                   help='tiny durations (a smoke run; the figures are not measurements)')
+    p.add_argument('--json', metavar='FILE', help='write every figure as JSON')
+    p.add_argument('--skip', action='append', default=[], choices=PHASES, metavar='PHASE',
+                   help='skip a phase (repeatable): ' + ', '.join(PHASES))
+    p.add_argument('--only', action='append', default=[], choices=PHASES, metavar='PHASE',
+                   help='run only these phases (repeatable)')
+    p.set_defaults(run=run)
+
+
+def _phase(name: str, text: str) -> None:
+    print(f'[{time.strftime("%H:%M:%S")}] {name}: {text}', file=sys.stderr, flush=True)
+
+
+def run_phases(phases: tuple[str, ...], quick: bool) -> dict:
+    """Run the phases; returns every figure by key (missing phases leave their keys out)."""
+    from ..bench.machine import describe_machine
+
+    d = DURATIONS[quick]
+    out: dict = {'machine': describe_machine(), 'quick': quick, 'phases': list(phases),
+                 'errors': {}}
+    if 'core' in phases:
+        from ..bench.core import offline_realtime_factor, record_trace, step_costs
+
+        _phase('core', f'step costs over {d["steps"]} fig7 periods, offline fig7 '
+               f'{d["offline_s"]:g} s')
+        out.update(step_costs(record_trace(d['steps'])))
+        # the free link moves the lengths every substep: no step repeats the last one's terms
+        out['twin_step_free_link_us'] = step_costs(
+            record_trace(d['steps'], 'gravity'))['twin_step_us']
+        out.update(offline_realtime_factor('fig7', d['offline_s']))
+    ros_phases = [p for p in ('latency', 'deadline', 'joints') if p in phases]
+    if ros_phases:
+        try:
+            from ..bench import ros
+        except ImportError as e:                          # no rclpy in this environment
+            for p in ros_phases:
+                out['errors'][p] = f'rclpy not available: {e}'
+            ros_phases = []
+        else:
+            out['ros'] = ros.prepare_environment()
+    if 'latency' in ros_phases:
+        _phase('latency', f'suite and bare relay side by side, 1 kHz, {d["latency_s"]:g} s')
+        r = ros.side_by_side(d['latency_s'])
+        _errors(out, 'latency', r.pop('errors'))
+        out.update(r)
+    if 'deadline' in ros_phases:
+        _phase('deadline', f'one suite alone, 1 kHz, {d["deadline_s"]:g} s')
+        r = ros.suite_alone(d['deadline_s'])
+        _errors(out, 'deadline', r.pop('errors'))
+        out.update(r)
+    if 'joints' in ros_phases:
+        _phase('joints', f'suites at 500 Hz, {d["joints_s"]:g} s each, up to '
+               f'{d["joints_limit"]}')
+        out.update(ros.max_joints(d['joints_s'], limit=d['joints_limit']))
+    if 'identify' in phases:
+        _phase('identify', f'fit of {d["identify_s"]:g} s of 1 kHz data, one BLAS thread')
+        out.update(_identify(out, d['identify_s'], d['identify_repeat']))
+    out['machine']['load_average_after'] = describe_machine()['load_average_1_5_15']
+    return out
+
+
+def _errors(out: dict, phase: str, errors: list) -> None:
+    if errors:
+        out['errors'][phase] = '; '.join(errors)
+
+
+def _identify(out: dict, duration_s: float, repeat: int) -> dict:
+    """identify_fit_s from its own process (one BLAS thread), or an error noted."""
+    try:
+        import pam_actuator.core.identification  # noqa: F401
+    except ImportError as e:
+        out['errors']['identify'] = f'identification not available: {e}'
+        return {}
+    proc = subprocess.run([sys.executable, '-m', 'pam_actuator.bench.identify',
+                           '--duration-s', repr(duration_s), '--repeat', str(repeat)],
+                          capture_output=True, text=True)
+    if proc.returncode != 0:
+        tail = (proc.stderr.strip().splitlines() or ['?'])[-1]
+        out['errors']['identify'] = f'exit {proc.returncode}: {tail}'
+        return {}
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def print_table(res: dict) -> None:
+    """Machine, then key / value / target / met."""
+    m = res['machine']
+    print(f'machine: {m["nproc"]} CPUs, {m["cpu_model"]}, Python {m["python"]} '
+          f'({m["implementation"]}), load average {m["load_average_1_5_15"]} before, '
+          f'{m.get("load_average_after")} after')
+    if res.get('quick'):
+        print('--quick: tiny durations; these figures are a smoke run, not measurements')
+    width = max(len(k) for k, _, _ in TARGETS)
+    print(f'  {"key":<{width}}  {"value":>12}  {"target":>9}  met')
+    for key, target, test in TARGETS:
+        if key not in res:
+            continue
+        value = res[key]
+        if isinstance(value, dict):
+            text = ', '.join(f'{k} {v:.3g}' for k, v in value.items())
+            print(f'  {key:<{width}}  {text}')
+            continue
+        met = '' if test is None or value is None else ('yes' if test(value) else 'NO')
+        print(f'  {key:<{width}}  {fmt(value):>12}  {target:>9}  {met}')
+    for phase, error in res['errors'].items():
+        print(f'  {phase}: not measured: {error}')
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the chosen phases, print the table, write the JSON."""
+    check_writable(args.json, '--json')
+    phases = tuple(p for p in PHASES if (not args.only or p in args.only)
+                   and p not in args.skip)
+    res = run_phases(phases, args.quick)
+    print_table(res)
+    if args.json:
+        write_json(args.json, res)
+        print(f'figures written to {args.json}')
+    finite = all(math.isfinite(res[k]) for k, _, _ in TARGETS
+                 if isinstance(res.get(k), float))
+    return 0 if finite else 1
