@@ -1,5 +1,5 @@
 # Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
-"""The transport's floor: the suite's message pattern through bare rclpy relays.
+r"""The transport's floor: the suite's message pattern through bare rclpy relays.
 
 Four processes, like the suite, with the same topics, message types and QoS, and no
 computation at all:
@@ -17,7 +17,7 @@ callbacks, the core's step functions, parameters and checks).
 
 Usage::
 
-    python -m pam_actuator.bench.relay ROLE [--muscle a|b] [--rate-hz 1000] \\
+    python -m pam_actuator.bench.relay ROLE [--muscle a|b] [--rate-hz 1000] \
         --ros-args -r __ns:=/floor
 """
 
