@@ -1,0 +1,95 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""``pam-actuator bench``: smoke runs with tiny durations (keys present and finite; no time is
+asserted) and the latency / deadline analysis on constructed arrival logs."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from pam_actuator.bench.core import record_trace, step_costs
+
+PAM = str(Path(sys.executable).parent / 'pam-actuator')
+CORE_KEYS = ('controller_step_us', 'allocator_step_us', 'twin_step_us',
+             'offline_realtime_factor', 'twin_step_free_link_us')
+ROS_KEYS = ('loop_latency_p50_us', 'loop_latency_p99_us', 'transport_floor_p50_us',
+            'loop_latency_ratio')
+
+
+def _bench(tmp_path: Path, *args: str, env: dict | None = None) -> dict:
+    out = tmp_path / 'bench.json'
+    proc = subprocess.run([PAM, 'bench', '--quick', '--json', str(out), *args],
+                          capture_output=True, text=True, env=env, timeout=240)
+    assert proc.returncode == 0, proc.stderr + proc.stdout
+    assert 'machine:' in proc.stdout
+    return json.loads(out.read_text())
+
+
+def test_core_phase_writes_every_core_key_finite(tmp_path):
+    res = _bench(tmp_path, '--only', 'core')
+    for key in CORE_KEYS:
+        assert isinstance(res[key], float) and math.isfinite(res[key]) and res[key] > 0, key
+    m = res['machine']
+    assert m['nproc'] >= 1 and m['cpu_model'] and m['python'].count('.') == 2
+    assert res['errors'] == {}
+    assert 'loop_latency_p50_us' not in res          # ROS phases were not asked for
+
+
+def test_step_costs_replay_what_the_loop_recorded():
+    trace = record_trace(50)
+    assert len(trace.controller_a) == len(trace.allocator) == len(trace.twin) == 50
+    # the replayed inputs are the loop's: force references from the allocator's outputs
+    assert all(len(args) == 5 and all(math.isfinite(x) for x in args)
+               for args in trace.controller_a)
+    costs = step_costs(trace)
+    assert costs['step_trace_calls'] == 50
+    assert costs['controller_step_us_p90'] >= costs['controller_step_us'] > 0
+
+
+def test_analyse_counts_latency_and_missed_periods():
+    ros = pytest.importorskip('pam_actuator.bench.ros')
+    dt = 1_000_000                                   # 1 kHz, ns
+    t0 = 10_000 * dt
+    ticks = [t0 + k * dt for k in range(100)]
+    a, b = [], []
+    for k, s in enumerate(ticks):
+        a.append((s, s + 300_000))                   # 0.3 ms
+        if k % 10 == 5:
+            continue                                 # muscle b never answers these
+        b.append((s, s + 400_000 + (k % 2) * 100_000))
+    # muscle a answers the samples b skipped, so only b leaves those periods without news
+    res = ros.analyse(a, b, ticks, 1000.0, (t0, t0 + 100 * dt))
+    assert res['samples'] == 100 and res['periods'] == 100
+    assert res['samples_answered'] == 90
+    assert res['latency_p50_us'] == pytest.approx(400.0, abs=100.0)
+    assert res['latency_p99_us'] == pytest.approx(500.0)
+    # 10 periods without a fresh command from b, and the last period has no next tick
+    assert res['deadline_miss_fraction'] == pytest.approx(0.11)
+
+
+def test_analyse_counts_ticks_that_never_came():
+    ros = pytest.importorskip('pam_actuator.bench.ros')
+    dt = 2_000_000                                   # 500 Hz
+    ticks = [k * 2 * dt for k in range(50)]          # the timer ran at half the rate
+    a = [(s, s + 100_000) for s in ticks]
+    res = ros.analyse(a, list(a), ticks, 500.0, (0, 100 * dt))
+    assert res['periods'] == 100
+    assert res['deadline_miss_fraction'] == pytest.approx(0.51)
+
+
+def test_latency_phase_runs_the_suite_and_the_floor(tmp_path):
+    pytest.importorskip('rclpy')
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(60 + os.getpid() % 40)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    res = _bench(tmp_path, '--only', 'latency', env=env)
+    assert res['errors'] == {}, res['errors']
+    for key in ROS_KEYS:
+        assert isinstance(res[key], float) and math.isfinite(res[key]) and res[key] > 0, key
+    assert res['ros']['ros_domain_id'] == int(env['ROS_DOMAIN_ID'])
