@@ -32,11 +32,14 @@ def main() -> int:
           f'{m["load_average_1_5_15"]}')
     runs = [offline_realtime_factor(args.scenario) for _ in range(args.repeat)]
     factors = [r['offline_realtime_factor'] for r in runs]
+    cpu_factors = [r['offline_realtime_factor_cpu'] for r in runs]
     per_step = [r['offline_loop_us_per_step'] for r in runs]
     walls = [r['offline_run_wall_s'] for r in runs]
     print(f'{args.scenario}, {runs[0]["offline_duration_s"]:g} s at 1 kHz, {args.repeat} runs')
     print(f'  real-time factor      median {statistics.median(factors):7.1f}   best '
           f'{max(factors):7.1f}   (target >= 50)')
+    print(f'  on this CPU time      median {statistics.median(cpu_factors):7.1f}   best '
+          f'{max(cpu_factors):7.1f}')
     print(f'  us per period         median {statistics.median(per_step):7.2f}   best '
           f'{min(per_step):7.2f}')
     print(f'  whole run wall [s]    median {statistics.median(walls):7.3f}   best '

@@ -138,8 +138,10 @@ def offline_realtime_factor(scenario: str = 'fig7', duration_s: float | None = N
     """Simulated seconds per wall second of :func:`~pam_actuator.core.experiment.run_scenario`.
 
     The loop alone is timed, between the first and the last progress report of the run (the
-    set-up before and the metrics after are not part of the loop).  Also returns the wall time
-    of the whole run including set-up and metrics, s.
+    set-up before and the metrics after are not part of the loop).  Also returns the factor
+    on this process's CPU time (``offline_realtime_factor_cpu``: what the code costs, without
+    the time a loaded machine gives to others) and the wall time of the whole run including
+    set-up and metrics, s.
 
     Parameters
     ----------
@@ -153,15 +155,15 @@ def offline_realtime_factor(scenario: str = 'fig7', duration_s: float | None = N
         sc = dataclasses.replace(sc, duration_s=float(duration_s),
                                  settle_s=min(sc.settle_s, 0.5 * float(duration_s)))
     marks = []
-    clock = time.perf_counter
+    clock, cpu = time.perf_counter, time.process_time
     start = clock()
-    result = run_scenario(sc, settings, progress=lambda f: marks.append((f, clock())))
+    result = run_scenario(sc, settings, progress=lambda f: marks.append((f, clock(), cpu())))
     wall = clock() - start
     # the last report (1.0) comes after the metrics; the one before it is the last loop report
-    loop_marks = [m for m in marks[:-1]]
-    (f0, t0), (f1, t1) = loop_marks[0], loop_marks[-1]
+    (f0, t0, c0), (f1, t1, c1) = marks[0], marks[-2]
     simulated = (f1 - f0) * sc.duration_s
     return {'offline_realtime_factor': simulated / (t1 - t0) if t1 > t0 else float('nan'),
+            'offline_realtime_factor_cpu': simulated / (c1 - c0) if c1 > c0 else float('nan'),
             'offline_loop_us_per_step': (t1 - t0) / (simulated * result.metrics['rate_hz'])
             * 1e6 if simulated > 0 else float('nan'),
             'offline_run_wall_s': wall,
