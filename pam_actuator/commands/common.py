@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +26,23 @@ def settings_from_args(args: argparse.Namespace, extra: dict[str, Any] | None = 
     overrides = dict(extra or {})
     overrides.update(dict(parse_override(text) for text in args.set))
     return Settings.from_files(args.params, overrides)
+
+
+def progress_bar(desc: str, quiet: bool):
+    """A tqdm bar on stderr, fed with the fraction done (0..1); off when ``quiet`` or not a TTY.
+
+    Returns the ``progress`` callback the core's long runs take.
+    """
+    from tqdm import tqdm
+
+    bar = tqdm(total=100, desc=desc, unit='%', leave=False, disable=True if quiet else None,
+               file=sys.stderr)
+
+    def update(fraction: float) -> None:
+        bar.update(int(fraction * 100) - bar.n)
+        if fraction >= 1.0:
+            bar.close()
+    return update
 
 
 def json_safe(value: Any) -> Any:

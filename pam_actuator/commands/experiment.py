@@ -4,12 +4,12 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
 from ..core.controllers import CONTROLLER_TYPES
 from ..core.experiment import run_scenario
 from ..core.scenarios import BUILTIN, get_scenario
-from .common import add_settings_options, check_writable, fmt, settings_from_args, write_json
+from .common import (add_settings_options, check_writable, fmt, progress_bar,
+                     settings_from_args, write_json)
 
 #: Metrics shown in the table, in order.
 TABLE_KEYS = ('torque_rmse', 'torque_nrmse', 'torque_lag_ms', 'stiffness_rmse',
@@ -35,19 +35,6 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
-def _progress(desc: str, quiet: bool):
-    from tqdm import tqdm
-
-    bar = tqdm(total=100, desc=desc, unit='%', leave=False, disable=True if quiet else None,
-               file=sys.stderr)
-
-    def update(fraction: float) -> None:
-        bar.update(int(fraction * 100) - bar.n)
-        if fraction >= 1.0:
-            bar.close()
-    return update
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the experiment(s); outputs are written only after every run has succeeded."""
     scenario = get_scenario(args.scenario)
@@ -60,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     results = {}
     for name in controllers:
         results[name] = run_scenario(scenario, settings.replace({'controller.type': name}),
-                                     progress=_progress(f'{scenario.name} {name}', args.quiet))
+                                     progress=progress_bar(f'{scenario.name} {name}', args.quiet))
     print(f'scenario {scenario.name}: {scenario.description}'.rstrip(': '))
     rate = settings['controller.rate_hz']
     print(f'twin, {rate:g} Hz control, {scenario.duration_s:g} s, metrics after '

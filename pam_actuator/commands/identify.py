@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import sys
 import tempfile
 from pathlib import Path
 
@@ -30,7 +29,8 @@ from ..core.identification import (COEFFICIENT_NAMES, IdentificationError, Muscl
                                    error_stats, fit_muscle, load_csv, load_volume_csv,
                                    model_errors, prepare_data, rate_from_length)
 from ..core.model import VOLUME_NAMES, MuscleParams
-from .common import add_settings_options, check_writable, json_safe, settings_from_args
+from .common import (add_settings_options, check_writable, json_safe, progress_bar,
+                     settings_from_args)
 
 #: Seconds of the training set and of each test set collected on the twin (defaults).
 TRAIN_DURATION_S = 60.0
@@ -92,19 +92,6 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
-def _progress(desc: str, quiet: bool):
-    from tqdm import tqdm
-
-    bar = tqdm(total=100, desc=desc, unit='%', leave=False, disable=True if quiet else None,
-               file=sys.stderr)
-
-    def update(fraction: float) -> None:
-        bar.update(int(fraction * 100) - bar.n)
-        if fraction >= 1.0:
-            bar.close()
-    return update
-
-
 def _usage(message: str):
     from ..cli import UsageError
     return UsageError(message)
@@ -160,7 +147,7 @@ def _run(args: argparse.Namespace) -> int:
         profile = None
     _print_data(train, 'training')
     fit = fit_muscle(train, args.fit_smoothing_mps, prior, rcond=args.rcond,
-                     progress=_progress(f'fit muscle {side}', args.quiet))
+                     progress=progress_bar(f'fit muscle {side}', args.quiet))
     params = fit.params
     if volume is not None:
         params = MuscleParams(**dict(params.as_dict(), **volume.coefficients))
@@ -216,7 +203,7 @@ def _from_twin(args, settings, side):
         config = dataclasses.replace(IDENTIFICATION, duration_s=duration)
         name = 'train' if i == 0 else f'test{i}'
         rec = collect(settings, seed, config,
-                      progress=_progress(f'twin {name} (seed {seed})', args.quiet))
+                      progress=progress_bar(f'twin {name} (seed {seed})', args.quiet))
         la, lb = geometry.lengths(rec.theta_rad)
         length = la if side == 'a' else lb
         rate = rate_from_length(rec.time_s, length)
