@@ -353,7 +353,12 @@ class HardwareInterface(Node):
                 return
             if self.state == ENABLED or self._auto_pending:
                 if self._answered():
-                    return                                     # the answer ticks at once
+                    if self.state == ENABLED:
+                        # answered before enable: the answer saw the loop disabled and did not
+                        # tick, and no other answer comes for this sample; tick now
+                        self._patience_out = False
+                        self._tick()
+                    return                                     # else the answer ticks at once
                 if (self._patience_out or time.monotonic() - self._waiting_since
                         > self.params['lockstep_patience_s']):
                     self._patience_out = True
