@@ -10,7 +10,8 @@ QoS (README "ROS 2 nodes" has the table):
   matched the allocator a moment late still gets the reference of the first sample.
 * setpoints (``torque_reference``, ``stiffness_reference``) and ``hardware_state``: reliable,
   transient local, keep last 1: a late joiner gets the last setpoint and the present state.
-* pressure commands: reliable, volatile, keep last 1: only the newest command matters.
+* pressure commands: reliable, volatile, keep last 10: only the newest command is used, but a
+  burst from another publisher on the topic must not push the real answer out unread.
 * ``diagnostics``: reliable, volatile, keep last 10 (what diagnostic_aggregator expects).
 """
 
@@ -46,8 +47,8 @@ def qos_latched():
 
 
 def qos_command():
-    """Pressure commands: reliable, volatile, depth 1."""
-    return _qos(1, False)
+    """Pressure commands: reliable, volatile, depth 10."""
+    return _qos(10, False)
 
 
 def qos_diagnostics():
