@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import bisect
 import os
+import shutil
 import statistics
 import struct
 import sys
@@ -76,6 +77,18 @@ def _suite_children(namespace: str, rate_hz: float) -> list[tuple[str, list[str]
     out.append(('allocator', [find_executable('allocator')] + ros_args(
         namespace, NODE_NAMES['allocator'], files, rate)))
     return out
+
+
+def _composed_children(namespace: str, rate_hz: float) -> list[tuple[str, list[str]]]:
+    from ..commands.bringup import default_params_file
+
+    default = default_params_file()
+    argv = [sys.executable, '-m', 'pam_actuator.bench.composed', '--ros-args',
+            '-r', f'__ns:={namespace}']
+    if default:
+        argv += ['--params-file', str(default)]
+    argv += ['-p', f'controller.rate_hz:={float(rate_hz)!r}']
+    return [('composed', argv)]
 
 
 def _floor_children(namespace: str, rate_hz: float) -> list[tuple[str, list[str]]]:
@@ -299,19 +312,37 @@ def _run(groups: dict[str, list[tuple[str, list[str]]]], rates: dict[str, float]
             result['errors'].append('ended during the run: ' + ', '.join(c.name for c in dead))
         return result
     finally:
-        stop_children([c for _, c in children], sigint_wait_s=5.0, sigterm_wait_s=3.0)
+        codes = stop_children([c for _, c in children], sigint_wait_s=5.0, sigterm_wait_s=3.0)
+        if result['errors'] or any(code != 0 for code in codes.values()):
+            result['errors'].append(f'children\'s logs kept in {log_dir}')
+        else:
+            shutil.rmtree(log_dir, ignore_errors=True)
 
 
 def _log_dir() -> Path:
     return Path(tempfile.mkdtemp(prefix='pam_actuator_bench_'))
 
 
-def side_by_side(duration_s: float, rate_hz: float = 1000.0) -> dict:
-    """The suite and the bare relay at the same time: loop latency against the floor."""
-    suite, floor = '/bench_suite', '/bench_floor'
-    r = _run({suite: _suite_children(suite, rate_hz), floor: _floor_children(floor, rate_hz)},
-             {suite: rate_hz, floor: rate_hz}, duration_s, _log_dir())
+def side_by_side(duration_s: float, rate_hz: float = 1000.0, composed: bool = True) -> dict:
+    """The suite, the bare relay and (``composed``) the one-process composition at the same
+    time: loop latency against the floor."""
+    suite, floor, one = '/bench_suite', '/bench_floor', '/bench_composed'
+    groups = {suite: _suite_children(suite, rate_hz), floor: _floor_children(floor, rate_hz)}
+    if composed:
+        groups[one] = _composed_children(one, rate_hz)
+    r = _run(groups, {ns: rate_hz for ns in groups}, duration_s, _log_dir())
     out = {'errors': r['errors']}
+    if one in r and floor in r:
+        c, f = r[one], r[floor]
+        out.update({
+            'composed_loop_latency_p50_us': c['latency_p50_us'],
+            'composed_loop_latency_p99_us': c['latency_p99_us'],
+            'composed_loop_latency_ratio': (c['latency_p50_us'] / f['latency_p50_us']
+                                            if c['latency_p50_us'] and f['latency_p50_us']
+                                            else None),
+            'composed_deadline_miss_fraction': c['deadline_miss_fraction'],
+            'composed_cpu_percent': c['cpu_percent'].get('composed'),
+        })
     if suite in r and floor in r:
         s, f = r[suite], r[floor]
         out.update({
@@ -323,7 +354,10 @@ def side_by_side(duration_s: float, rate_hz: float = 1000.0) -> dict:
                                    if s['latency_p50_us'] and f['latency_p50_us'] else None),
             'side_by_side_deadline_miss_fraction': s['deadline_miss_fraction'],
             'floor_deadline_miss_fraction': f['deadline_miss_fraction'],
-            'side_by_side_samples': s['samples_answered'],
+            'side_by_side_samples': s['samples'],
+            'side_by_side_samples_answered': s['samples_answered'],
+            'side_by_side_cpu_percent': s['cpu_percent'],
+            'hardware_states_seen': s['hardware_states'],
         })
     return out
 
@@ -339,7 +373,10 @@ def suite_alone(duration_s: float, rate_hz: float = 1000.0) -> dict:
                     'cpu_percent_per_node': s['cpu_percent'],
                     'alone_loop_latency_p50_us': s['latency_p50_us'],
                     'alone_loop_latency_p99_us': s['latency_p99_us'],
-                    'alone_periods': s['periods']})
+                    'alone_periods': s['periods'],
+                    'alone_samples': s['samples'],
+                    'alone_samples_answered': s['samples_answered'],
+                    'alone_hardware_states_seen': s['hardware_states']})
     return out
 
 
