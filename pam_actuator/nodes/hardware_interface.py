@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 import signal
 import time
-from collections import deque
+from collections import OrderedDict, deque
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
@@ -135,7 +135,12 @@ class HardwareInterface(Node):
         self.state = DISABLED
         self.fault_reason = ''
         self._auto_pending = bool(p['auto_enable'])
-        self._cmd: list[tuple[int, float] | None] = [None, None]
+        #: Newest valid command per muscle: (stamp ns, pressure Pa, index of its sample).
+        self._cmd: list[tuple[int, float, int] | None] = [None, None]
+        # Sample stamps -> their index: a command's age is counted in samples, so that a late
+        # tick of this node's own timer is not taken for a late controller.
+        self._index = 0
+        self._stamp_index: OrderedDict[int, int] = OrderedDict()
         self._sample_ns: int | None = None
         self._measurement = None
         self._theta_rate = 0.0
@@ -210,12 +215,14 @@ class HardwareInterface(Node):
             else:
                 self.get_logger().info(text)
 
-    def _fresh(self, i: int) -> bool:
+    def _age(self, i: int) -> int | None:
+        """Samples between the newest one and the one muscle i's newest command answers."""
         c = self._cmd[i]
-        if c is None or self._sample_ns is None:
-            return False
-        limit = self.params['command_timeout_periods'] * self._dt_ns
-        return self._sample_ns - c[0] < limit - self._dt_ns // 2
+        return None if c is None else self._index - c[2]
+
+    def _fresh(self, i: int) -> bool:
+        age = self._age(i)
+        return age is not None and age < self.params['command_timeout_periods']
 
     def enable(self) -> tuple[bool, str]:
         """Enable (both answers must be fresh; a latched fault must be reset first)."""
@@ -313,16 +320,17 @@ class HardwareInterface(Node):
                     self.get_logger().warning(f'{key} = {pressure!r} Pa refused: must be '
                                               f'finite within [0, {pmax:g}] Pa')
                 return
-            if self._sample_ns is not None and ns > self._sample_ns:
+            index = self._stamp_index.get(ns)
+            if index is None:
                 self.faults[key] += 1
                 if self._throttle(key + 'stamp'):
-                    self.get_logger().warning(f'{key} stamped {ns} ns refused: newer than the '
-                                              f'newest sample ({self._sample_ns} ns)')
+                    self.get_logger().warning(f'{key} stamped {ns} ns refused: answers no '
+                                              'recent sample of this node')
                 return
             old = self._cmd[i]
-            if old is not None and ns < old[0]:
+            if old is not None and index < old[2]:
                 return                                         # an older answer, overtaken
-            self._cmd[i] = (ns, pressure)
+            self._cmd[i] = (ns, pressure, index)
             if self.lockstep and self._answered() and (self.state == ENABLED
                                                        or self._auto_pending):
                 if self._auto_pending:
@@ -416,11 +424,13 @@ class HardwareInterface(Node):
     def _timeout_text(self, late: list[str]) -> str:
         parts = []
         for m in late:
-            c = self._cmd['ab'.index(m)]
-            age = 'none received' if c is None else f'{(self._sample_ns - c[0]) * 1e-6:.3g} ms old'
+            i = 'ab'.index(m)
+            c = self._cmd[i]
+            age = ('none received' if c is None else
+                   f'{self._age(i)} samples ({(self._sample_ns - c[0]) * 1e-6:.3g} ms) behind')
             parts.append(f'muscle {m} {age}')
-        limit_ms = self.params['command_timeout_periods'] * self.dt_s * 1e3
-        return f'command timeout: {", ".join(parts)} (limit {limit_ms:.3g} ms)'
+        return (f'command timeout: {", ".join(parts)} (limit '
+                f'{self.params["command_timeout_periods"]} samples)')
 
     def _enabled_command(self) -> tuple[float, float]:
         """The newest commands, blended in from the measured pressures after enable."""
@@ -502,6 +512,10 @@ class HardwareInterface(Node):
         ra, rb = self.geometry.rates(rate)
         stamp = to_time_msg(ns)
         self._sample_ns = ns
+        self._index += 1
+        self._stamp_index[ns] = self._index
+        if len(self._stamp_index) > 4096:
+            self._stamp_index.popitem(last=False)
         self._measurement = m
         if self.pub_clock is not None:
             self.pub_clock.publish(self._ClockMsg(clock=stamp))
@@ -548,6 +562,7 @@ class HardwareInterface(Node):
             ages = {}
             for i, m in enumerate('ab'):
                 c = self._cmd[i]
+                ages[f'command_{m}_age_samples'] = 'none' if c is None else self._age(i)
                 ages[f'command_{m}_age_ms'] = ('none' if c is None or self._sample_ns is None
                                                else (self._sample_ns - c[0]) * 1e-6)
             values = {'state': self.state, 'fault': self.fault_reason, 'driver': p['driver'],

@@ -58,8 +58,9 @@ def _node_spec() -> dict[str, ParamSpec]:
                   'are blended in from the measured pressures over this time (0: at once)',
                   0.0, 10.0),
         ParamSpec('command_timeout_periods', 3, '', 'hardware_interface: safe state (fault) '
-                  'when the newest pressure command answers a sample this many control periods '
-                  'older than the newest sample (stamped age)', 1, 10000),
+                  'when the newest pressure command answers a sample this many samples (control '
+                  'periods) before the newest one (its stamp names the sample it answers)',
+                  1, 10000),
         ParamSpec('sample_timeout_periods', 10, '', 'force_controller: a sample older than '
                   'this many control periods by the node clock is stale: not answered, '
                   'reported on diagnostics', 1, 100000),
