@@ -173,3 +173,13 @@ def test_bad_params_file_exits_2_with_one_line(tmp_path, node, body, words):
     assert lines[0].startswith(f'{node}: error: ')
     for word in words:
         assert word in lines[0]
+
+
+def test_nodes_yaml_holds_every_node_parameter_at_its_default(repo_root):
+    import yaml
+
+    tree = yaml.safe_load((repo_root / 'config' / 'nodes.yaml').read_text())
+    params = tree['/**']['ros__parameters']
+    assert params.pop('controller') == {'rate_hz': 500.0}       # the suite's rate
+    expected = {n: p.default for n, p in NODE_SPEC.items() if n != 'muscle'}
+    assert params == expected

@@ -1,0 +1,23 @@
+# pam_actuator node suite: the nodes' own parameters at their defaults, and the suite's
+# control rate.  Use after the model/gains file, later files win:
+#   --ros-args --params-file config/pam_actuator.yaml --params-file config/nodes.yaml
+# Units and ranges: README "ROS 2 nodes"; `muscle` is given per process (-p muscle:=a).
+/**:
+  ros__parameters:
+    controller:
+      rate_hz: 500.0
+    driver: 'twin'
+    driver_config: ''
+    lockstep: false
+    lockstep_patience_s: 1.0
+    auto_enable: false
+    safe_state: 'vent'
+    safe_ramp_s: 0.2
+    safe_cocontract_pa: 100000.0
+    enable_ramp_s: 0.2
+    command_timeout_periods: 3
+    sample_timeout_periods: 10
+    setpoint_timeout_s: 0.0
+    torque_slew_nm_per_s: 500.0
+    stiffness_slew_nm_per_rad_s: 500.0
+    diagnostics_rate_hz: 5.0
