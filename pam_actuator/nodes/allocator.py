@@ -101,6 +101,14 @@ class AllocatorNode(Node):
 
         self.create_timer(1.0 / self.params['diagnostics_rate_hz'], self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        p = self.params
+        self.get_logger().info(
+            f'limits: torque +-{p["limits.torque_max_nm"]:g} N m at <= '
+            f'{p["torque_slew_nm_per_s"]:g} N m/s, stiffness '
+            f'[{p["limits.stiffness_min_nm_per_rad"]:g}, {p["limits.stiffness_max_nm_per_rad"]:g}]'
+            f' N m/rad at <= {p["stiffness_slew_nm_per_rad_s"]:g} N m/(rad s), force >= '
+            f'{p["limits.force_min_n"]:g} N, pressure <= {p["limits.pressure_max_pa"]:g} Pa, '
+            f'setpoint timeout {p["setpoint_timeout_s"]:g} s (0: off)')
 
     def _apply(self, changed: dict[str, Any]) -> None:
         """Rebuild the allocator from the new settings (limits, model)."""
