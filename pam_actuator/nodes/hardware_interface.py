@@ -242,6 +242,10 @@ class HardwareInterface(Node):
         self._enable_from = (self._clamp(m.pressure_a_pa, m.pressure_b_pa) if m is not None
                              else self._last_written)
         self._auto_pending = False
+        # lockstep: a patience that ran out while disabled must not make the enabled loop
+        # tick on without answers (three such ticks are a command timeout)
+        self._patience_out = False
+        self._waiting_since = time.monotonic()
         self._publish_state()
         self.get_logger().info(f'{DISABLED} -> {ENABLED}')
         return True, 'enabled'
