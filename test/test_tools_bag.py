@@ -199,7 +199,7 @@ def test_rosbags_reads_every_topic_with_its_type_and_count(recorded):
         for _, t_ns, raw in reader.messages(connections=[conn]):
             msg = store.deserialize_cdr(raw, conn.msgtype)
             efforts.append(msg.effort[0])
-            assert t_ns >= previous            # receive times, in order
+            assert t_ns >= previous            # publication times, in order
             previous = t_ns
     np.testing.assert_array_equal(efforts, recorded['sent']['torque_nm'])
 
@@ -235,7 +235,7 @@ def test_plot_rebuilds_the_log_and_the_metrics(recorded, tmp_path, capsys):
                 'pressure_cmd_b_pa', 'torque_true_nm', 'torque_ref_nm',
                 'stiffness_ref_nm_per_rad'):
         np.testing.assert_array_equal(bag.log[key], sent[key], err_msg=key)
-    # held by receive time: the estimate of sample k arrives after sample k, so the sample sees
+    # held by publication time: the estimate of sample k is sent after sample k, so the sample sees
     # the previous one (a change every 100 samples: the rest are exact)
     for key in ('stiffness_est_nm_per_rad', 'stiffness_true_nm_per_rad'):
         previous = recorded['sent'][key][:-1]

@@ -14,8 +14,10 @@ Order of events:
 4. with the twin driver, bringup calls ``enable`` (SetBool) until the hardware interface
    accepts (it refuses until both force controllers answer); with a real driver it waits for
    an explicit enable by the user (``hardware_state`` = enabled);
-5. the scenario is played on the setpoint topics (wall clock, or ``/clock`` in lockstep), then
-   the suite runs on until ``--duration`` or Ctrl-C/SIGTERM;
+5. the scenario is played on the setpoint topics: on the wall clock, or in lockstep inside the
+   loop (the allocator's force references pass through the player, which sends the setpoint
+   of the next sample first: :class:`~pam_actuator.tools.player.LockstepRelay`); then the
+   suite runs on until ``--duration`` or Ctrl-C/SIGTERM;
 6. stop: the recorder first (the bag ends with the run, not with the shutdown), then the
    nodes: SIGINT to each group, then SIGTERM, then SIGKILL;
 7. plot and metrics from the bag, if asked; the exit code is non-zero if a child failed.
@@ -66,7 +68,8 @@ def add_parser(sub) -> None:
     p.add_argument('--record', default=None, metavar='DIR',
                    help='record every topic to this new rosbag2 directory')
     p.add_argument('--lockstep', action='store_true',
-                   help='lockstep mode: the twin steps once per answered sample, on /clock')
+                   help='lockstep mode: the twin steps once per answered sample, on /clock, '
+                   'and the setpoints of each sample are sent before it exists (reproducible)')
     p.add_argument('--controller', choices=CONTROLLER_TYPES, default=None,
                    help='force controller type (default: passivity, or controller.type)')
     p.add_argument('--plot', metavar='FILE.png', help='after the run, plot the recording')
@@ -141,17 +144,20 @@ class _Plan:
         check_writable(args.plot, '--plot')
         check_writable(args.json, '--json')
         self.plot, self.json = args.plot, args.json
+        self.executables = {name: find_executable(name) for name in
+                            ('hardware_interface', 'force_controller', 'allocator',
+                             'pam-actuator')}
+        # folders are made only once every check has passed
         if (self.plot or self.json) and self.record_dir is None:
             # the figure and the metrics come from a recording: make one
             self.record_dir = Path(tempfile.mkdtemp(prefix='pam_actuator_bag_')) / 'bag'
         self.log_dir = Path(args.log_dir) if args.log_dir else Path(
             tempfile.mkdtemp(prefix='pam_actuator_bringup_'))
-        self.executables = {name: find_executable(name) for name in
-                            ('hardware_interface', 'force_controller', 'allocator',
-                             'pam-actuator')}
 
     def children(self) -> list[tuple[str, list[str]]]:
         """(name, argv) of every child."""
+        from .. import topics
+        from ..tools.player import RELAY_UPSTREAM
         from ..tools.suite import NODE_NAMES, ros_args
 
         common = dict(self.overrides)
@@ -168,8 +174,11 @@ class _Plan:
             out.append((name, [exe['force_controller']] + ros_args(
                 self.namespace, NODE_NAMES[name], self.params_files,
                 dict(others, muscle=muscle))))
+        # lockstep: the allocator's force references go through the setpoint player, which
+        # passes them on once it has sent the next setpoint (tools.player.LockstepRelay)
+        remaps = {topics.FORCE_REFERENCES: RELAY_UPSTREAM} if self.lockstep else None
         out.append(('allocator', [exe['allocator']] + ros_args(
-            self.namespace, NODE_NAMES['allocator'], self.params_files, others)))
+            self.namespace, NODE_NAMES['allocator'], self.params_files, others, remaps)))
         if self.record_dir is not None:
             out.append(('recorder', [exe['pam-actuator'], 'record', str(self.record_dir),
                                      '--namespace', self.namespace]))
@@ -248,8 +257,8 @@ def _drive(plan: _Plan, children) -> dict[str, Any]:
     from std_srvs.srv import SetBool
 
     from .. import topics
-    from ..tools.player import (MIN_RATE_HZ, PLAYER_NODE_NAME, SetpointPublisher,
-                                play_scenario)
+    from ..tools.player import (MIN_RATE_HZ, PLAYER_NODE_NAME, LockstepRelay,
+                                SetpointPublisher, play_scenario)
     from ..tools.recorder import RECORDER_NODE_NAME
     from ..tools.rosutil import StopSignal, full_topic, ros_context
     from ..tools.suite import NODE_NAMES
@@ -257,14 +266,15 @@ def _drive(plan: _Plan, children) -> dict[str, Any]:
     outcome: dict[str, Any] = {}
     with StopSignal() as stop, ros_context() as context:
         node = rclpy.create_node(f'{PLAYER_NODE_NAME}_bringup', namespace=plan.namespace,
-                                 context=context)
+                                 context=context, start_parameter_services=False)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         state: dict[str, str] = {}
 
         def on_state(msg) -> None:
             """Follow the hardware interface's state; a fault after enable spoils the run."""
-            if state.get('hardware') == 'enabled' and msg.data == 'fault':
+            if (state.get('hardware') == 'enabled' and msg.data == 'fault'
+                    and not outcome.get('finishing')):
                 outcome['fault'] = time.monotonic()
             state['hardware'] = msg.data
 
@@ -272,6 +282,7 @@ def _drive(plan: _Plan, children) -> dict[str, Any]:
             String, topics.HARDWARE_STATE, on_state,
             QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         setpoints = SetpointPublisher(node)
+        relay = LockstepRelay(node) if plan.lockstep else None
         enable = node.create_client(SetBool, 'enable')
 
         def spin(timeout_s: float) -> None:
@@ -298,6 +309,9 @@ def _drive(plan: _Plan, children) -> dict[str, Any]:
                 return 'the allocator\'s setpoint subscriptions'
             if not enable.service_is_ready():
                 return 'the enable service'
+            if relay is not None and (relay.downstream.get_subscription_count() < 2
+                                      or node.count_publishers(relay.upstream.topic_name) < 1):
+                return 'the force references through the lockstep relay'
             if plan.record_dir is not None:
                 for name in topics.TYPES:
                     full = full_topic(plan.namespace, name)
@@ -342,7 +356,8 @@ def _drive(plan: _Plan, children) -> dict[str, Any]:
                       flush=True)
                 play_scenario(node, setpoints, plan.scenario, rate, stop,
                               'sim' if plan.lockstep else 'wall', spin,
-                              duration_s=plan.duration_s, watch=child_died)
+                              duration_s=plan.duration_s, watch=child_died,
+                              lead_s=1.0 / plan.rate_hz, relay=relay)
             else:
                 print('running; Ctrl-C stops the suite' if plan.duration_s is None
                       else f'running for {plan.duration_s:g} s', flush=True)
@@ -356,8 +371,36 @@ def _drive(plan: _Plan, children) -> dict[str, Any]:
                 print('stopping (signal)', flush=True)
             return outcome
         finally:
+            outcome['finishing'] = True
+            _finish(children, enable, state, spin)
             executor.remove_node(node)
             node.destroy_node()
+
+
+def _finish(children, client, state: dict, spin) -> None:
+    """End of the run: close the recording first (it ends with the run, not with the
+    shutdown), then disable the hardware interface (safe state, the commands stop mattering)
+    before its force controllers are stopped."""
+    from std_srvs.srv import SetBool
+
+    from ..tools.suite import stop_children
+
+    recorder = [c for c in children if c.name == 'recorder']
+    for child in recorder:
+        # SIGINT and keep spinning meanwhile: in lockstep the loop runs through this process
+        child.interrupt()
+        deadline = time.monotonic() + 10.0
+        while child.poll() is None and time.monotonic() < deadline:
+            spin(0.02)
+    stop_children(recorder)                  # escalates if it did not end
+    if state.get('hardware') != 'enabled' or not client.service_is_ready():
+        return
+    future = client.call_async(SetBool.Request(data=False))
+    deadline = time.monotonic() + 3.0
+    while not future.done() and time.monotonic() < deadline:
+        spin(0.05)
+    if future.done() and future.result() is not None and future.result().success:
+        print('hardware interface disabled', flush=True)
 
 
 def _enable(plan: _Plan, node, client, state: dict, spin, stop, dead,

@@ -22,7 +22,8 @@ def add_parser(sub) -> None:
         'record', help='record every topic of a suite into a rosbag2 directory (MCAP)',
         description='Record every topic of one suite (pam_actuator.topics.TYPES, in the '
         'namespace) into a new rosbag2 directory (metadata.yaml + MCAP, version 9), from raw '
-        'subscriptions. Log time = receive time (system clock); header stamps are kept. '
+        'subscriptions. Log time = publication time (DDS source timestamp, system clock); '
+        'header stamps are kept. '
         'Ctrl-C, SIGTERM or the end of --duration closes the bag.')
     p.add_argument('dir', metavar='DIR', help='bag directory to create (must not exist)')
     p.add_argument('--namespace', default='/', metavar='NS',
@@ -70,7 +71,8 @@ def run(args: argparse.Namespace) -> int:
     from rclpy.executors import SingleThreadedExecutor
 
     with StopSignal() as stop, ros_context() as context:
-        node = rclpy.create_node(RECORDER_NODE_NAME, namespace=namespace, context=context)
+        node = rclpy.create_node(RECORDER_NODE_NAME, namespace=namespace, context=context,
+                                 start_parameter_services=False)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         recorder = Recorder(node, path, wanted, custom_data={'pam_actuator.namespace': namespace})

@@ -35,7 +35,8 @@ def add_parser(sub) -> None:
                    help=f'rate of a played profile (default: controller.rate_hz, at least '
                    f'{MIN_RATE_HZ:g})')
     p.add_argument('--sim-time', action='store_true',
-                   help='play the profile on /clock (a suite in lockstep mode)')
+                   help='play the profile on /clock (a suite in lockstep mode), one control '
+                   'period ahead so that each sample gets the profile at its own time')
     p.add_argument('--namespace', default='/', metavar='NS',
                    help='namespace of the suite, e.g. /knee (default: /)')
     p.add_argument('--wait', type=float, default=DEFAULT_WAIT_S, metavar='S',
@@ -110,7 +111,8 @@ def run(args: argparse.Namespace) -> int:
         scenario = get_scenario(args.scenario)
         check_profile(scenario, settings)
         rate = check_rate(args.rate, settings)
-        return _play(namespace, scenario, rate, args.sim_time, args.wait)
+        return _play(namespace, scenario, rate, args.sim_time, args.wait,
+                     1.0 / settings['controller.rate_hz'])
     if args.torque is None and args.stiffness is None:
         raise UsageError('nothing to publish: give --torque and/or --stiffness, or --scenario')
     if args.rate is not None or args.sim_time:
@@ -131,7 +133,8 @@ def _once(namespace: str, torque: float | None, stiffness: float | None, wait_s:
     which = tuple(name for name, value in (('torque', torque), ('stiffness', stiffness))
                   if value is not None)
     with StopSignal() as stop, ros_context() as context:
-        node = rclpy.create_node(PLAYER_NODE_NAME, namespace=namespace, context=context)
+        node = rclpy.create_node(PLAYER_NODE_NAME, namespace=namespace, context=context,
+                                 start_parameter_services=False)
         try:
             pub = SetpointPublisher(node)
             pub.publish(torque, stiffness)
@@ -152,7 +155,7 @@ def _once(namespace: str, torque: float | None, stiffness: float | None, wait_s:
 
 
 def _play(namespace: str, scenario: Scenario, rate_hz: float, sim_time: bool,
-          wait_s: float) -> int:
+          wait_s: float, control_period_s: float) -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
@@ -160,7 +163,8 @@ def _play(namespace: str, scenario: Scenario, rate_hz: float, sim_time: bool,
     from ..tools.rosutil import StopSignal, ros_context
 
     with StopSignal() as stop, ros_context() as context:
-        node = rclpy.create_node(PLAYER_NODE_NAME, namespace=namespace, context=context)
+        node = rclpy.create_node(PLAYER_NODE_NAME, namespace=namespace, context=context,
+                                 start_parameter_services=False)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         try:
@@ -174,7 +178,8 @@ def _play(namespace: str, scenario: Scenario, rate_hz: float, sim_time: bool,
                   f'{"/clock" if sim_time else "the wall clock"} in {namespace}', flush=True)
             reached = play_scenario(node, pub, scenario, rate_hz, stop,
                                     'sim' if sim_time else 'wall',
-                                    spin=lambda t: executor.spin_once(timeout_sec=t))
+                                    spin=lambda t: executor.spin_once(timeout_sec=t),
+                                    lead_s=control_period_s)
             pub.wait_delivered(1.0)
             done = reached >= scenario.duration_s - 1.5 / rate_hz
             print(f'{"done" if done else "stopped"} at {reached:.3f} s; the last setpoints stay '

@@ -9,8 +9,10 @@ last value in force at the sample):
   commands, ``twin/truth``) by their header stamp against the sample's stamp, so a message
   stamped with the sample it answers lands on that very sample;
 * unstamped ``std_msgs/Float64`` (the two setpoints, ``stiffness_estimate``,
-  ``twin/stiffness_true``) by their receive time (the bag's log time) against the sample's
-  receive time.  A setpoint holds until the next one, as it does in the allocator.
+  ``twin/stiffness_true``) by the bag's log time against the sample's log time.  In a bag of
+  ``pam-actuator record`` that is the time of publication (see :mod:`.recorder`), so a
+  setpoint counts from the first sample published after it, as the allocator used it; in a
+  bag of ``ros2 bag record`` it is the receive time.  A setpoint holds until the next one.
 
 The log starts at the first sample at which both setpoints are in force (time 0) and rows
 before every recorded signal has a value are left out.  The metrics are those of the offline
@@ -61,9 +63,9 @@ _PRESSURE_COMMANDS = (('pressure_cmd_a_pa', topics.pressure_command('a')),
 
 @dataclass
 class _Series:
-    """One signal as recorded: receive times (ns), header stamps (ns or None), values."""
+    """One signal as recorded: log times (ns), header stamps (ns), values."""
 
-    received_ns: list[int] = field(default_factory=list)
+    log_ns: list[int] = field(default_factory=list)
     stamp_ns: list[int] = field(default_factory=list)
     values: list[Any] = field(default_factory=list)
 
@@ -129,12 +131,12 @@ def _read_series(path: Path,
         typestore = get_typestore(Stores.ROS2_JAZZY)
         series: dict[str, _Series] = {}
         counts: dict[str, int] = {}
-        for connection, received_ns, raw in reader.messages(connections=connections):
+        for connection, log_ns, raw in reader.messages(connections=connections):
             name = wanted[connection.topic]
             msg = typestore.deserialize_cdr(raw, connection.msgtype)
             s = series.setdefault(name, _Series())
             counts[name] = counts.get(name, 0) + 1
-            s.received_ns.append(int(received_ns))
+            s.log_ns.append(int(log_ns))
             if hasattr(msg, 'header'):
                 s.stamp_ns.append(_stamp_ns(msg.header))
             s.values.append(msg)
@@ -178,10 +180,10 @@ def read_bag_log(path: str | Path, namespace: str | None = None) -> BagLog:
         raise BagError(f'{path}: no messages on {", ".join(missing)} in namespace {ns}; a log '
                        f'needs {", ".join(REQUIRED_TOPICS)}')
     js = series[topics.JOINT_STATES]
-    received = np.asarray(js.received_ns, dtype=np.int64)
+    logged = np.asarray(js.log_ns, dtype=np.int64)
     stamp = np.asarray(js.stamp_ns, dtype=np.int64)
     order = np.argsort(stamp, kind='stable')
-    received, stamp = received[order], stamp[order]
+    logged, stamp = logged[order], stamp[order]
     msgs = [js.values[i] for i in order]
     log: dict[str, np.ndarray] = {
         'theta_rad': np.array([_pick(m.name, m.position, topics.JOINT_NAME, 0) for m in msgs]),
@@ -190,7 +192,7 @@ def read_bag_log(path: str | Path, namespace: str | None = None) -> BagLog:
     for key, name in _FLOAT_FIELDS:
         if name in series:
             s = series[name]
-            log[key] = _hold(received, s.received_ns, [m.data for m in s.values])
+            log[key] = _hold(logged, s.log_ns, [m.data for m in s.values])
     for key, name, attribute, member in _JOINT_STATE_FIELDS:
         if name in series:
             s = series[name]

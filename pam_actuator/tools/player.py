@@ -10,8 +10,23 @@ A scenario is played at a fixed rate on one of two clocks:
 * ``wall``: the monotonic clock, from the first publish; a sleep loop rather than an rclpy timer
   (it keeps the rate on a loaded machine, and a late tick still publishes the profile's value
   at the real time of publishing);
-* ``sim``: ``/clock`` (lockstep mode), from the first clock message after the start; a value is
-  published each time simulated time passes the next point of the rate's grid.
+* ``sim``: the simulated time of a lockstep suite, followed through the loop rather than
+  ``/clock``.  When the allocator has answered sample k (``force_references`` stamped with
+  sample k's time) the player publishes the profile at sample k + 1 (``lead_s`` = one control
+  period later): the allocator is done with sample k, so the setpoint can first count at
+  k + 1, as in the offline loop.  Two ways:
+
+  - *in the loop* (:class:`LockstepRelay`, what ``bringup --lockstep`` does): the allocator's
+    ``force_references`` are remapped to :data:`RELAY_UPSTREAM` and the player passes them on
+    to the force controllers only after it has published the next setpoint.  Sample k + 1
+    cannot exist before that setpoint was sent, so every sample gets the profile at its own
+    time, however the processes are scheduled: the run is sample-exact and reproducible, and
+    in a bag the setpoint's publication time comes before the sample it counts for.
+  - *following* (``pam-actuator setpoint --sim-time`` beside a running suite): the player
+    only listens to ``force_references``; a player slower than the loop's round holds a
+    sample longer.
+
+  Time 0 is the first answered sample seen while playing.
 """
 
 from __future__ import annotations
@@ -26,12 +41,15 @@ from .. import topics
 from ..core.scenarios import Scenario
 from .rosutil import StopSignal, setpoint_qos
 
-__all__ = ['SetpointPublisher', 'play_scenario', 'PLAYER_NODE_NAME', 'MIN_RATE_HZ']
+__all__ = ['SetpointPublisher', 'LockstepRelay', 'play_scenario', 'PLAYER_NODE_NAME',
+           'MIN_RATE_HZ', 'RELAY_UPSTREAM']
 
 PLAYER_NODE_NAME = 'pam_setpoint'
 #: The lowest rate a profile is played at (Hz): the hold error of a 2.2 Hz, 15 N m sine at
 #: 200 Hz is below 1 N m.
 MIN_RATE_HZ = 200.0
+#: Where the allocator's force references go in a lockstep suite whose player is in the loop.
+RELAY_UPSTREAM = 'lockstep/allocator_force_references'
 
 
 class SetpointPublisher:
@@ -93,17 +111,45 @@ class SetpointPublisher:
         return ok
 
 
+class LockstepRelay:
+    """The setpoint player in a lockstep loop: the allocator's force references (remapped to
+    ``upstream``) are passed on to ``force_references`` after :attr:`on_sample` has run.
+
+    Both sides use the force references' QoS (reliable, transient local, depth 1).  The relay
+    must be spun for as long as the suite runs: without it the force controllers get no
+    reference and the hardware interface waits.
+    """
+
+    def __init__(self, node, upstream: str = RELAY_UPSTREAM) -> None:
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+        from sensor_msgs.msg import JointState
+
+        qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.on_sample: Callable[[object], None] | None = None
+        self.relayed = 0
+        self.downstream = node.create_publisher(JointState, topics.FORCE_REFERENCES, qos)
+        self.upstream = node.create_subscription(JointState, upstream, self._on_references, qos)
+
+    def _on_references(self, msg) -> None:
+        """First the next setpoint, then the references that let the loop go on."""
+        if self.on_sample is not None:
+            self.on_sample(msg)
+        self.downstream.publish(msg)
+        self.relayed += 1
+
+
 def play_scenario(node, publisher: SetpointPublisher, scenario: Scenario, rate_hz: float,
                   stop: StopSignal, clock: str = 'wall',
                   spin: Callable[[float], None] | None = None,
                   duration_s: float | None = None,
-                  watch: Callable[[], bool] | None = None) -> float:
+                  watch: Callable[[], bool] | None = None, lead_s: float = 0.0,
+                  stall_s: float = 10.0, relay: LockstepRelay | None = None) -> float:
     """Publish the scenario's references at ``rate_hz`` until its end (or ``duration_s``).
 
     Parameters
     ----------
     node : rclpy.node.Node
-        Needed for ``clock='sim'`` (the /clock subscription).
+        Needed for ``clock='sim'`` (the subscription that follows the loop).
     publisher : SetpointPublisher
     scenario : Scenario
     rate_hz : float >= MIN_RATE_HZ
@@ -117,6 +163,13 @@ def play_scenario(node, publisher: SetpointPublisher, scenario: Scenario, rate_h
         values hold.
     watch : callable, optional
         Called about every 0.1 s; the play ends early when it returns True.
+    lead_s : float >= 0, optional
+        ``clock='sim'`` only: publish the profile this far ahead of the answered sample (s);
+        one control period makes a lockstep run sample-exact (see the module docs).
+    stall_s : float > 0, optional
+        ``clock='sim'`` only: end the play when no sample was answered for this long (s).
+    relay : LockstepRelay, optional
+        ``clock='sim'`` only: play in the loop through this relay instead of following it.
 
     Returns
     -------
@@ -154,35 +207,43 @@ def play_scenario(node, publisher: SetpointPublisher, scenario: Scenario, rate_h
         return min(t, duration)
     if clock != 'sim' or spin is None:
         raise ValueError(f'clock = {clock!r}: must be wall, or sim with a spin function')
-    from rosgraph_msgs.msg import Clock
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    # state of the play on simulated time: origin, time reached, next grid point (s), and
+    # the wall time of the last answered sample (a stalled suite ends the play)
+    play: dict[str, float] = {'next': 0.0, 't': 0.0, 'seen': time.monotonic()}
 
-    now: dict[str, float] = {}
+    def on_answer(msg) -> None:
+        """The allocator answered a sample: publish the profile at the next sample now."""
+        now = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        origin = play.setdefault('origin', now)
+        t = now - origin
+        play['t'] = t
+        play['seen'] = time.monotonic()
+        if t < duration and t + 1e-12 >= play['next']:
+            publish_at(t + lead_s)
+            play['next'] = (math.floor(t / period + 1e-9) + 1) * period
 
-    def on_clock(msg) -> None:
-        """Latest simulated time (s)."""
-        now['t'] = msg.clock.sec + msg.clock.nanosec * 1e-9
+    sub = None
+    if relay is not None:
+        relay.on_sample = on_answer
+    else:
+        from rclpy.qos import QoSProfile
+        from sensor_msgs.msg import JointState
 
-    sub = node.create_subscription(Clock, '/clock', on_clock,
-                                   QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        # depth 1: a player that fell behind answers the newest sample, never a stale one
+        sub = node.create_subscription(JointState, topics.FORCE_REFERENCES, on_answer,
+                                       QoSProfile(depth=1))
     try:
-        t = 0.0
-        next_t = 0.0
-        start = None
         publish_at(0.0)
-        while not stop.is_set() and not watched():
+        while not stop.is_set() and not watched() and play['t'] < duration:
             spin(0.05)
-            if 't' not in now:
-                continue
-            if start is None:
-                start = now['t']
-            t = now['t'] - start
-            if t >= duration:
+            if time.monotonic() - play['seen'] > stall_s:
+                node.get_logger().error(f'no answered sample for {stall_s:g} s: the play '
+                                        f'stops at {play["t"]:.3f} s')
                 break
-            if t + 1e-12 >= next_t:
-                publish_at(t)
-                next_t = (math.floor(t / period + 1e-9) + 1) * period
         publish_at(duration)
-        return min(t, duration)
+        return min(play['t'], duration)
     finally:
-        node.destroy_subscription(sub)
+        if relay is not None:
+            relay.on_sample = None
+        if sub is not None:
+            node.destroy_subscription(sub)

@@ -5,10 +5,15 @@ The subscriptions are raw (``create_subscription(..., raw=True)``): the bytes wr
 CDR that came off the wire, exactly.  ``rclpy.serialization.serialize_message`` is not used,
 since it can append padding that CDR readers reject.
 
-Timestamps: the bag's log time of a message is its *receive time*, taken by the middleware on
-the system clock (``received_timestamp`` of the message info), as ``ros2 bag record`` does.
-Sample times are in the messages' header stamps, which the bag keeps untouched (in lockstep
-mode they are simulated time).  :mod:`.baglog` uses both.
+Timestamps: the bag's log time of a message is the time it was *published*: the DDS source
+timestamp that the sender's middleware put on it (``source_timestamp`` of the message info,
+system clock), which rosbag2 keeps as the send time.  Not the receive time: each topic reaches
+the recorder by its own path (shared memory for some types, data sharing for fixed-size ones
+such as std_msgs/Float64), and on a loaded machine a setpoint sent before a sample can be
+received after it, whereas the order of publication is the order in which the suite acted on
+them.  On one host every sender uses the same clock; if a stamp is missing the receive time
+is used.  Sample times are in the messages' header stamps, which the bag keeps untouched (in
+lockstep mode they are simulated time).  :mod:`.baglog` uses both.
 
 QoS: a topic is subscribed once its first publisher is seen, adapted to the publishers as
 rosbag2 does: reliable if every publisher is reliable (else best effort), transient-local if
@@ -118,16 +123,34 @@ class Recorder:
             connection = self._writer.add_connection(
                 name, type_string, typestore=self._typestore,
                 offered_qos_profiles=[_to_rosbags_qos(i.qos_profile) for i in right])
-            self._subscriptions.append(self.node.create_subscription(
-                message_class(type_string), name, partial(self._on_message, name, connection),
-                _adapted_qos(right), raw=True))
+            holder: list = []
+            sub = self.node.create_subscription(
+                message_class(type_string), name,
+                partial(self._on_message, name, connection, holder), _adapted_qos(right),
+                raw=True)
+            holder.append(sub)
+            self._subscriptions.append(sub)
             del self._pending[name]
 
-    def _on_message(self, name: str, connection, data: bytes, info) -> None:
-        """Write one raw message at its receive time."""
+    def _on_message(self, name: str, connection, holder: list, data: bytes, info) -> None:
+        """Write one raw message at its publication time, then every message already queued on
+        the same subscription: one executor round per burst instead of per message, so that
+        the recorder keeps up with a 1 kHz suite (the publishers keep only a few samples)."""
         if self.closed:
             return
-        stamp_ns = info.get('received_timestamp', 0) if isinstance(info, dict) else 0
+        self._write(name, connection, data, info)
+        sub = holder[0] if holder else None
+        while sub is not None and not self.closed:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, True)
+            if taken is None:
+                break
+            self._write(name, connection, taken[0], taken[1])
+
+    def _write(self, name: str, connection, data: bytes, info) -> None:
+        stamp_ns = 0
+        if isinstance(info, dict):
+            stamp_ns = info.get('source_timestamp') or info.get('received_timestamp') or 0
         try:
             self._writer.write(connection, int(stamp_ns) or time.time_ns(), data)
             self.counts[name] += 1

@@ -13,7 +13,6 @@ child's exit code is its verdict: 0 is a clean stop.
 
 from __future__ import annotations
 
-import ctypes
 import os
 import shutil
 import signal
@@ -32,8 +31,6 @@ NODE_NAMES = {'hardware_interface': 'hardware_interface',
               'force_controller_a': 'force_controller_a',
               'force_controller_b': 'force_controller_b',
               'allocator': 'allocator'}
-
-_PR_SET_PDEATHSIG = 1
 
 
 def find_executable(name: str) -> str:
@@ -66,9 +63,13 @@ def _format_value(value: Any) -> str:
 
 
 def ros_args(namespace: str, node_name: str, params_files: Sequence[str | Path],
-             parameters: Mapping[str, Any]) -> list[str]:
-    """``--ros-args`` of one node: namespace, node name, params files, then ``-p`` overrides."""
+             parameters: Mapping[str, Any],
+             remaps: Mapping[str, str] | None = None) -> list[str]:
+    """``--ros-args`` of one node: namespace, node name, topic remaps, params files, then
+    ``-p`` overrides."""
     argv = ['--ros-args', '-r', f'__ns:={namespace}', '-r', f'__node:={node_name}']
+    for source, target in (remaps or {}).items():
+        argv += ['-r', f'{source}:={target}']
     for path in params_files:
         argv += ['--params-file', str(path)]
     for name, value in parameters.items():
@@ -102,6 +103,11 @@ class Child:
             self.returncode = code
         return code
 
+    def interrupt(self) -> None:
+        """SIGINT to the child's process group (no wait)."""
+        if self.poll() is None:
+            _signal_group(self, signal.SIGINT)
+
     def log_tail(self, lines: int = 5) -> str:
         """The last lines of the child's output."""
         try:
@@ -111,13 +117,15 @@ class Child:
         return '\n'.join(text[-lines:])
 
 
-def _die_with_parent() -> None:
-    """In the child before exec: SIGTERM when the parent dies (Linux; no-op elsewhere)."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-    except (OSError, AttributeError):
-        pass
+#: Run first in each child (Linux): ask for SIGTERM when the parent dies, then exec the
+#: command.  A separate interpreter rather than ``preexec_fn``, which is not safe in a parent
+#: that has threads (numpy's, DDS's); the death signal survives the exec.
+_DIE_WITH_PARENT = ('import ctypes, os, signal, sys\n'
+                    'try:\n'
+                    '    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0)\n'
+                    'except (OSError, AttributeError):\n'
+                    '    pass\n'
+                    'os.execv(sys.argv[1], sys.argv[1:])\n')
 
 
 def start_child(name: str, argv: list[str], log_dir: Path,
@@ -125,11 +133,12 @@ def start_child(name: str, argv: list[str], log_dir: Path,
     """Start ``argv`` in its own process group, stdout and stderr to ``log_dir/name.log``."""
     log_dir.mkdir(parents=True, exist_ok=True)
     child = Child(name, argv, log_dir / f'{name}.log')
+    command = ([sys.executable, '-c', _DIE_WITH_PARENT] + argv
+               if sys.platform.startswith('linux') else argv)
     with open(child.log_path, 'wb') as log:
         child.process = subprocess.Popen(
-            argv, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-            start_new_session=True, env=dict(env) if env is not None else None,
-            preexec_fn=_die_with_parent if sys.platform.startswith('linux') else None)
+            command, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
+            start_new_session=True, env=dict(env) if env is not None else None)
     return child
 
 

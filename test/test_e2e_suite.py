@@ -1,0 +1,126 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""End to end: `pam-actuator bringup` starts the suite as separate processes on the twin in
+lockstep, plays a short torque & stiffness profile, records it; the tracking read from the bag
+is compared with the offline loop (`core.experiment.run_scenario`) for the same scenario and
+settings, and every process must have exited with code 0 and left nothing behind.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from pam_actuator.commands.bringup import default_params_file
+from pam_actuator.core.experiment import run_scenario
+from pam_actuator.core.params import Settings
+from pam_actuator.core.scenarios import load_scenario
+
+pytest.importorskip('rclpy')
+
+PAM = str(Path(sys.executable).parent / 'pam-actuator')
+RATE_HZ = 500.0
+#: A short Fig. 7: torque 2.2 Hz +-15 N m with stiffness 60 +-15 N m/rad at 0.37 Hz.
+PROFILE = """\
+name: e2e_fig7
+duration_s: 3.0
+settle_s: 1.0
+torque: {type: sine, amplitude: 15, frequency_hz: 2.2}
+stiffness:
+  - {type: constant, value: 60}
+  - {type: sine, amplitude: 15, frequency_hz: 0.37}
+set:
+  twin.link_locked: true
+"""
+CHILDREN = ('hardware_interface', 'force_controller_a', 'force_controller_b', 'allocator',
+            'recorder')
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def _pids(stdout: str) -> dict[str, int]:
+    return {m[1]: int(m[2]) for m in re.finditer(r'started (\S+) \(pid (\d+)\)', stdout)}
+
+
+@pytest.fixture
+def ros_env():
+    """A ROS domain of this test run only, on this host only."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(200 + os.getpid() % 30)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    return env
+
+
+def test_suite_in_lockstep_tracks_as_offline_and_stops_cleanly(tmp_path, ros_env):
+    scenario_file = tmp_path / 'e2e_fig7.yaml'
+    scenario_file.write_text(PROFILE)
+    bag, metrics_file = tmp_path / 'bag', tmp_path / 'metrics.json'
+    argv = [PAM, 'bringup', '--scenario', str(scenario_file), '--lockstep',
+            '--set', f'controller.rate_hz={RATE_HZ}', '--namespace', '/e2e',
+            '--record', str(bag), '--json', str(metrics_file), '--log-dir', str(tmp_path / 'logs')]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=300, env=ros_env)
+    assert done.returncode == 0, done.stdout + done.stderr
+    for name in CHILDREN:
+        assert f'{name} exited with code 0' in done.stdout, done.stdout
+    # one process group per child, and none of them is left
+    pids = _pids(done.stdout)
+    assert set(pids) == set(CHILDREN)
+    assert not [name for name, pid in pids.items() if _group_alive(pid)]
+    assert (bag / 'metadata.yaml').is_file()
+
+    measured = json.loads(metrics_file.read_text())
+    scenario = load_scenario(scenario_file)
+    settings = Settings.from_files([default_params_file()], {'controller.rate_hz': RATE_HZ})
+    offline = run_scenario(scenario, settings).metrics
+    print(f'e2e lockstep: torque_nrmse {measured["torque_nrmse"]:.4f} (offline '
+          f'{offline["torque_nrmse"]:.4f}), stiffness_nrmse {measured["stiffness_nrmse"]:.4f} '
+          f'(offline {offline["stiffness_nrmse"]:.4f})')
+    assert measured['rate_hz'] == pytest.approx(RATE_HZ, rel=1e-6)
+    assert measured['samples'] >= 0.95 * RATE_HZ * (scenario.duration_s - scenario.settle_s)
+    assert measured['stable'] is True
+    assert measured['torque_nrmse'] <= 1.5 * offline['torque_nrmse']
+
+
+def test_sigint_to_bringup_stops_every_child(tmp_path, ros_env):
+    """Ctrl-C on bringup (no scenario; lockstep, so that a loaded machine cannot make the
+    hardware interface time out): every child stops with code 0, no group is left."""
+    proc = subprocess.Popen([PAM, 'bringup', '--namespace', '/e2e_sigint', '--lockstep',
+                             '--set', f'controller.rate_hz={RATE_HZ}',
+                             '--log-dir', str(tmp_path / 'logs')],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=ros_env)
+    lines = []
+    deadline = time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if 'running; Ctrl-C stops the suite' in line:
+                break
+        assert any('running' in line for line in lines), ''.join(lines) + proc.stderr.read()
+        proc.send_signal(2)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    stdout = ''.join(lines) + out
+    assert proc.returncode == 0, stdout + err
+    pids = _pids(stdout)
+    assert set(pids) == set(CHILDREN) - {'recorder'}
+    for name in pids:
+        assert f'{name} exited with code 0' in stdout
+    assert not [name for name, pid in pids.items() if _group_alive(pid)]

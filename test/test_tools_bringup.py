@@ -1,0 +1,130 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""`pam-actuator bringup`: bad arguments are refused before anything starts; the children die
+with bringup even when it is killed; the suite's process helpers."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from pam_actuator.cli import main as cli_main
+from pam_actuator.tools.suite import ros_args, start_child, stop_children
+
+PAM = str(Path(sys.executable).parent / 'pam-actuator')
+
+
+@pytest.mark.parametrize('argv, message', [
+    (['--namespace', '9lives'], '--namespace'),
+    (['--params', '{tmp}/none.yaml'], '--params {tmp}/none.yaml: no such file'),
+    (['--params', '{tmp}/bad.yaml'], 'controller.kp'),
+    (['--set', 'controller.kp=-1'], 'controller.kp'),
+    (['--set', 'no.such=1'], "unknown parameter 'no.such'"),
+    (['--scenario', 'nope'], 'not a built-in'),
+    (['--scenario', 'gravity'], 'torque_source = gravity'),
+    (['--scenario', 'fig7', '--set', 'limits.stiffness_max_nm_per_rad=50'], 'stiffness'),
+    (['--duration', '0'], '--duration'),
+    (['--duration', 'nan'], '--duration'),
+    (['--record', '{tmp}'], 'exists already'),
+    (['--plot', '{tmp}'], 'is a folder'),
+    (['--lockstep', '--params', '{tmp}/real.yaml'], "--lockstep: needs the twin driver"),
+])
+def test_bad_arguments_are_one_line_exit_2_and_start_nothing(tmp_path, capsys, argv, message):
+    (tmp_path / 'bad.yaml').write_text('/**:\n  ros__parameters:\n    controller:\n'
+                                       '      kp: -3.0\n')
+    (tmp_path / 'real.yaml').write_text('/**:\n  ros__parameters:\n    driver: my_io\n')
+    logs = tmp_path / 'logs'
+    argv = [a.replace('{tmp}', str(tmp_path)) for a in argv]
+    assert cli_main(['bringup', '--log-dir', str(logs)] + argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith('pam-actuator bringup: error: ')
+    assert message.replace('{tmp}', str(tmp_path)) in err
+    assert not logs.exists()                   # nothing was started
+
+
+def test_unknown_controller_is_refused_by_argparse(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli_main(['bringup', '--controller', 'bangbang'])
+    assert e.value.code == 2
+    assert "invalid choice: 'bangbang'" in capsys.readouterr().err
+
+
+def test_ros_args_of_a_node():
+    argv = ros_args('/knee', 'force_controller_a', ['/p/a.yaml', '/p/b.yaml'],
+                    {'muscle': 'a', 'lockstep': True, 'controller.kp': 0.5},
+                    {'force_references': 'lockstep/x'})
+    assert argv == ['--ros-args', '-r', '__ns:=/knee', '-r', '__node:=force_controller_a',
+                    '-r', 'force_references:=lockstep/x', '--params-file', '/p/a.yaml',
+                    '--params-file', '/p/b.yaml', '-p', 'muscle:=a', '-p', 'lockstep:=true',
+                    '-p', 'controller.kp:=0.5']
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.killpg(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_stop_escalates_to_sigkill_and_leaves_no_group(tmp_path):
+    """A child that ignores SIGINT and SIGTERM, and has a child of its own, is killed, with
+    its whole group."""
+    script = ('import signal, subprocess, sys, time\n'
+              'signal.signal(signal.SIGINT, signal.SIG_IGN)\n'
+              'signal.signal(signal.SIGTERM, signal.SIG_IGN)\n'
+              'subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])\n'
+              'print("ready", flush=True)\n'
+              'time.sleep(60)\n')
+    stubborn = start_child('stubborn', [sys.executable, '-c', script], tmp_path)
+    polite = start_child('polite', [sys.executable, '-c', 'import time; time.sleep(60)'],
+                         tmp_path)
+    deadline = time.monotonic() + 30
+    while 'ready' not in stubborn.log_path.read_text() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    codes = stop_children([stubborn, polite], sigint_wait_s=0.5, sigterm_wait_s=0.5)
+    assert codes['stubborn'] == -signal.SIGKILL
+    assert stubborn.signals_sent == ['SIGINT', 'SIGTERM', 'SIGKILL']
+    assert codes['polite'] == -signal.SIGINT          # Python's KeyboardInterrupt exit
+    deadline = time.monotonic() + 10                   # the orphaned grandchild is reaped
+    while _alive(stubborn.pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _alive(stubborn.pid) and not _alive(polite.pid)
+
+
+def test_children_die_with_a_killed_bringup(tmp_path):
+    """kill -9 of bringup: every child gets SIGTERM from the kernel and stops by itself."""
+    pytest.importorskip('rclpy')
+    env = dict(os.environ, ROS_DOMAIN_ID=str(230 + os.getpid() % 2),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    out = tmp_path / 'out.txt'
+    with open(out, 'w') as f:
+        proc = subprocess.Popen([PAM, 'bringup', '--namespace', '/k9', '--lockstep',
+                                 '--set', 'controller.rate_hz=500', '--log-dir',
+                                 str(tmp_path / 'logs')], stdout=f, stderr=subprocess.STDOUT,
+                                env=env)
+    try:
+        deadline = time.monotonic() + 120
+        while 'running' not in out.read_text() and time.monotonic() < deadline:
+            assert proc.poll() is None, out.read_text()
+            time.sleep(0.2)
+        pids = [int(p) for p in re.findall(r'\(pid (\d+)\)', out.read_text())]
+        assert len(pids) == 4
+        proc.kill()
+        proc.wait(10)
+        deadline = time.monotonic() + 30
+        while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not [p for p in pids if _alive(p)]
+        log = (tmp_path / 'logs' / 'hardware_interface.log').read_text()
+        assert 'safe state' in log and 'written last' in log
+    finally:
+        if proc.poll() is None:
+            proc.kill()
