@@ -9,8 +9,10 @@ composition changes.
 
 Usage (the global ``--ros-args`` go to every node: namespace, params file, ``-p``)::
 
-    python -m pam_actuator.bench.composed --ros-args -r __ns:=/knee \\
+    python -m pam_actuator.bench.composed --ros-args -r __ns:=/knee
         --params-file config/pam_actuator.yaml -p controller.rate_hz:=1000.0
+
+(one command line).
 """
 
 from __future__ import annotations

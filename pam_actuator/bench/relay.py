@@ -17,8 +17,10 @@ callbacks, the core's step functions, parameters and checks).
 
 Usage::
 
-    python -m pam_actuator.bench.relay ROLE [--muscle a|b] [--rate-hz 1000] \
+    python -m pam_actuator.bench.relay ROLE [--muscle a|b] [--rate-hz 1000]
         --ros-args -r __ns:=/floor
+
+(one command line).
 """
 
 from __future__ import annotations
