@@ -177,6 +177,26 @@ def test_no_false_positive_in_a_normal_run(scenario, values):
     assert np.all(log['cmd_a'] > 0.0)
 
 
+@pytest.mark.parametrize('channel', ['force_a', 'angle', 'pressure_a'])
+def test_valve_model_is_not_stale_after_a_channel_recovers(channel):
+    """While a channel reads NaN the valves vent; when it recovers, no pressure deficit."""
+    det = FaultDetector.from_settings(Settings())
+    p_a = 3.0e5
+    codes = []
+    for k in range(600):
+        t = k * 1e-3
+        faulty = 100 <= k < 400
+        cmd = 3.0e5 if k < 100 else 0.0                  # vented from the fault on
+        p_a += (cmd - p_a) * (1.0 - math.exp(-1e-3 / 0.04))
+        values = dict(theta=0.0, fa=1500.0 + 0.5 * (k % 3), fb=1500.0 - 0.5 * (k % 3),
+                      pa=p_a + (k % 5), pb=3.0e5 + (k % 5))
+        if faulty:
+            values[{'force_a': 'fa', 'angle': 'theta', 'pressure_a': 'pa'}[channel]] = math.nan
+        codes += [d.code for d in det.step(_measurement(t, **values), cmd, 3.0e5)]
+    assert f'nonfinite:{channel}' in codes
+    assert not [c for c in codes if c.startswith('pressure_deficit')], codes
+
+
 def _measurement(t, theta, fa, fb, pa, pb):
     return Measurement(t, theta, fa, fb, pa, pb)
 

@@ -638,19 +638,20 @@ class FaultDetector:
                     self._report(new, 'frozen', ch, t,
                                  f'{ch} = {values[ch]:.6g} has not changed by more than '
                                  f'{counter.tol:g} for {c.frozen_samples} samples')
-        if finite['angle'] and abs(theta - self.geometry.theta0_rad) <= c.angle_max_rad:
+        if c.pressure_deficit_samples > 0:
+            # the valve model follows the commands through every sample, whatever the other
+            # channels do, so that it is not stale when a faulty channel recovers
+            for i, (m, cmd) in enumerate(zip('ab', (pressure_cmd_a_pa, pressure_cmd_b_pa))):
+                self._check_pressure(new, i, m, t, values[f'pressure_{m}'], cmd)
+        if (c.model_window_samples > 0 and finite['angle']
+                and abs(theta - self.geometry.theta0_rad) <= c.angle_max_rad):
             # the model (eq. 1, 3) is evaluated only where the angle is plausible
             lengths = self.geometry.lengths(theta)
             rates = self.geometry.rates(theta_rate)
-            cmds = (pressure_cmd_a_pa, pressure_cmd_b_pa)
             for i, m in enumerate('ab'):
                 p, f = values[f'pressure_{m}'], values[f'force_{m}']
-                if not (finite[f'pressure_{m}'] and finite[f'force_{m}']):
-                    continue
-                if c.model_window_samples > 0:
+                if finite[f'pressure_{m}'] and finite[f'force_{m}']:
                     self._check_model(new, i, m, t, p, f, lengths[i], rates[i])
-                if c.pressure_deficit_samples > 0:
-                    self._check_pressure(new, i, m, t, p, cmds[i])
         return new
 
     def _check_model(self, new, i, m, t, p, f, length, rate) -> None:
@@ -672,8 +673,11 @@ class FaultDetector:
 
     def _check_pressure(self, new, i, m, t, p, cmd) -> None:
         c = self.config
+        finite = math.isfinite(p)
         expected = self._p_expected[i]
         if expected != expected:
+            if not finite:
+                return
             expected = p
         if math.isfinite(cmd):
             # eq. (21) over the period just ended, from the command that was in force, at no
@@ -682,6 +686,8 @@ class FaultDetector:
             slew = c.valve_slew_pa_per_s * c.dt_s
             expected += slew if dp > slew else -slew if dp < -slew else dp
         self._p_expected[i] = expected
+        if not finite:
+            return
         if expected - p > c.pressure_deficit_pa:
             self._deficit_count[i] += 1
         else:
