@@ -19,8 +19,8 @@ from .errors import UsageError
 __all__ = ['COMMANDS', 'UsageError', 'build_parser', 'main']
 
 #: Subcommand modules under pam_actuator.commands, in the order of ``--help``.
-COMMANDS = ('experiment', 'params', 'bringup', 'setpoint', 'record', 'plot', 'identify', 'tune',
-            'bench')
+COMMANDS = ('experiment', 'params', 'bringup', 'setpoint', 'record', 'plot', 'identify',
+            'excite', 'tune', 'bench')
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,481 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""``pam-actuator excite``: play an identification pressure profile through the hardware
+interface, optionally recording a bag for ``pam-actuator identify BAG``.
+
+The exciter (:class:`~pam_actuator.tools.exciter.Exciter`) stands in for the two force
+controllers, which must not run meanwhile: it answers each hardware sample with the profile's
+pressure commands at the sample's time.  Order of events:
+
+1. every input is checked (the profile whole, against ``limits.pressure_max_pa``; parameters,
+   namespace, outputs); nothing starts on a refused run (exit 2);
+2. children, each in its own process group (:mod:`pam_actuator.tools.suite`):
+   ``hardware_interface`` with ``--start-suite`` (the twin unless the parameter files name
+   another driver; link free, ``twin.link_locked: false``, unless ``--set`` says otherwise;
+   ``--lockstep``), and the recorder (``pam-actuator record``) with ``--record``;
+3. discovery: the hardware interface and its ``enable`` service, its subscriptions of both
+   pressure commands (and no other publisher on them: the force controllers must be off), the
+   recorder on every published topic; the hardware interface's ``driver``,
+   ``limits.pressure_max_pa`` and ``twin.link_locked`` are read from the running node, and the
+   profile is checked again against its limit;
+4. enable: with the twin driver the exciter calls ``enable`` until accepted; with a real driver
+   it waits for the user's explicit ``enable`` and says how;
+5. play: profile time 0 is the first enabled sample; a fault, a disable or a child's exit
+   stops the run (exit 1), Ctrl-C or SIGTERM too (exit 130);
+6. end: ``enable false`` (the hardware interface ramps into its safe state; a latched fault is
+   left latched), then the recorder stops, then the hardware interface started here (SIGINT,
+   which writes the safe command last).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from .common import settings_from_args
+
+#: Profile length designed by ``--from-twin-profile`` without ``--duration``, s (as
+#: ``identify``'s training set).
+TWIN_PROFILE_S = 60.0
+#: How long the hardware interface (and the recorder) may take to come up, s.
+STARTUP_TIMEOUT_S = 60.0
+#: How long a twin's hardware interface may refuse ``enable``, s.
+ENABLE_TIMEOUT_S = 30.0
+#: How long ``enable false`` may take to show as ``disabled`` at the end, s.
+DISABLE_TIMEOUT_S = 10.0
+
+
+def add_parser(sub) -> None:
+    """Register the subcommand."""
+    p = sub.add_parser(
+        'excite', help='play an identification pressure profile through the hardware '
+        'interface (in place of the force controllers), optionally recording a bag',
+        description='Answer each sample of the hardware interface with the pressure '
+        'profile\'s commands at the sample\'s time (muscle_a/pressure_command, '
+        'muscle_b/pressure_command; FluidPressure, Pa), in place of the force controllers, '
+        'which must be off. The twin is enabled by this tool; a real driver waits for your '
+        'explicit enable. At the end the hardware interface returns to its safe state. '
+        'Then: pam-actuator identify BAG --muscle a -o a.yaml.')
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument('--profile', metavar='FILE.csv',
+                        help='profile with columns time_s, pressure_a_pa, pressure_b_pa (s, '
+                        'gauge Pa), e.g. from pam-actuator identify --write-profile')
+    source.add_argument('--from-twin-profile', action='store_true',
+                        help='design the identification profile here, exactly as identify '
+                        '--write-profile with the same --seed, duration and parameters')
+    p.add_argument('--seed', type=int, default=1,
+                   help='--from-twin-profile: seed of the profile (default 1)')
+    p.add_argument('--duration', type=float, default=None, metavar='S',
+                   help='play S seconds (default: the whole profile); with '
+                   f'--from-twin-profile the profile\'s length (default {TWIN_PROFILE_S:g} s)')
+    p.add_argument('--namespace', default='/', metavar='NS',
+                   help='namespace of the hardware interface, e.g. /knee (default: /)')
+    p.add_argument('--params', action='append', default=[], metavar='FILE',
+                   help='ROS 2 parameter file (repeatable, later wins): the limits and model '
+                   'here, and the hardware interface\'s with --start-suite (default: the '
+                   'package\'s config/pam_actuator.yaml)')
+    p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                   help='override one parameter, e.g. controller.rate_hz=500')
+    p.add_argument('--record', default=None, metavar='DIR',
+                   help='record every topic of the namespace to this new rosbag2 directory')
+    p.add_argument('--start-suite', action='store_true',
+                   help='start the hardware_interface process here (twin, link free), '
+                   'as bringup does, and stop it at the end')
+    p.add_argument('--lockstep', action='store_true',
+                   help='with --start-suite: the twin steps once per answered sample '
+                   '(reproducible; as fast as the answers come)')
+    p.add_argument('--log-dir', default=None, metavar='DIR',
+                   help='where the children\'s output goes (default: a new temporary folder)')
+    p.set_defaults(run=run)
+
+
+class _Plan:
+    """Everything excite will do, checked before anything starts."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        from ..cli import UsageError
+        from ..core.params import parse_override
+        from ..tools.exciter import load_profile_csv
+        from ..tools.rosutil import normalize_namespace
+        from ..tools.suite import find_executable
+        from .bringup import default_params_file
+        from .record import check_duration, check_new_bag_dir
+
+        self.namespace = normalize_namespace(args.namespace)
+        check_duration(args.duration)
+        if args.lockstep and not args.start_suite:
+            raise UsageError('--lockstep: needs --start-suite (a running hardware interface '
+                             'stays in the mode it was started in)')
+        for path in args.params:
+            if not Path(path).is_file():
+                raise UsageError(f'--params {path}: no such file')
+        # the free link is what the identification excitation is designed for
+        self.overrides: dict[str, Any] = {'twin.link_locked': False}
+        self.overrides.update(dict(parse_override(text) for text in args.set))
+        self.settings = settings_from_args(args, {'twin.link_locked': False})
+        self.pressure_max_pa = float(self.settings['limits.pressure_max_pa'])
+        if args.from_twin_profile:
+            self.profile = twin_profile(self.settings, args.seed,
+                                        args.duration or TWIN_PROFILE_S)
+            self.duration_s = self.profile.duration_s
+        else:
+            self.profile = load_profile_csv(args.profile, self.pressure_max_pa)
+            self.duration_s = args.duration or self.profile.duration_s
+            if self.duration_s > self.profile.duration_s + 1e-9:
+                raise UsageError(f'--duration = {args.duration!r}: longer than the profile '
+                                 f'{args.profile} ({self.profile.duration_s:g} s)')
+        self.start_suite = bool(args.start_suite)
+        self.lockstep = bool(args.lockstep)
+        self.record_dir = check_new_bag_dir(args.record, '--record') if args.record else None
+        params = list(args.params)
+        if self.start_suite and not params:
+            default = default_params_file()
+            params = [str(default)] if default else []
+        self.params_files = [str(Path(p).resolve()) for p in params]
+        self.executables = {}
+        if self.start_suite:
+            self.executables['hardware_interface'] = find_executable('hardware_interface')
+        if self.record_dir is not None:
+            self.executables['pam-actuator'] = find_executable('pam-actuator')
+        self.log_dir = None
+        if self.executables:
+            self.log_dir = Path(args.log_dir) if args.log_dir else Path(
+                tempfile.mkdtemp(prefix='pam_actuator_excite_'))
+
+    def children(self) -> list[tuple[str, list[str]]]:
+        """(name, argv) of every child: hardware interface first, then the recorder."""
+        from ..tools.suite import NODE_NAMES, ros_args
+
+        out = []
+        if self.start_suite:
+            hardware = dict(self.overrides)
+            if self.lockstep:
+                hardware['lockstep'] = True
+            out.append(('hardware_interface', [self.executables['hardware_interface']]
+                        + ros_args(self.namespace, NODE_NAMES['hardware_interface'],
+                                   self.params_files, hardware)))
+        if self.record_dir is not None:
+            out.append(('recorder', [self.executables['pam-actuator'], 'record',
+                                     str(self.record_dir), '--namespace', self.namespace]))
+        return out
+
+
+def twin_profile(settings, seed: int, duration_s: float):
+    """The ``identification`` profile of ``seed`` (``core.excitation.design_profile``, as
+    ``identify --write-profile`` designs it), checked as a profile file would be."""
+    from ..core.excitation import IDENTIFICATION, design_profile
+    from ..tools.exciter import check_profile
+
+    designed = design_profile(settings.replace({'twin.link_locked': False}), seed,
+                              dataclasses.replace(IDENTIFICATION, duration_s=duration_s))
+    return check_profile(designed.time_s, designed.pressure_a_pa, designed.pressure_b_pa,
+                         settings['limits.pressure_max_pa'],
+                         f'identification profile (seed {seed}, {duration_s:g} s)')
+
+
+def run(args: argparse.Namespace) -> int:
+    """Start what is asked, play the profile, stop everything; the exit code says how it went."""
+    from ..tools.suite import start_child, stop_children
+
+    plan = _Plan(args)
+    prof = plan.profile
+    print(f'profile {prof.source}: {prof.time_s.size} rows, {prof.duration_s:.4g} s (playing '
+          f'{plan.duration_s:.4g} s), pressure a {prof.pressure_a_pa.min() * 1e-5:.3g}-'
+          f'{prof.pressure_a_pa.max() * 1e-5:.3g} bar, b {prof.pressure_b_pa.min() * 1e-5:.3g}-'
+          f'{prof.pressure_b_pa.max() * 1e-5:.3g} bar', flush=True)
+    if plan.log_dir is not None:
+        print(f'logs in {plan.log_dir}', flush=True)
+    children = []
+    outcome: dict[str, Any] = {}
+    # children first, before this process starts any DDS thread (fork safety)
+    try:
+        for name, argv in plan.children():
+            children.append(start_child(name, argv, plan.log_dir, os.environ))
+            print(f'  started {name} (pid {children[-1].pid})', flush=True)
+        outcome = _drive(plan, children)
+    finally:
+        recorder = [c for c in children if c.name == 'recorder']
+        nodes = [c for c in children if c.name != 'recorder']
+        codes = stop_children(recorder)
+        codes.update(stop_children(nodes))
+    for name, code in codes.items():
+        child = next(c for c in children if c.name == name)
+        note = f' after {", ".join(child.signals_sent)}' if child.signals_sent else ''
+        print(f'  {name} exited with code {code}{note}')
+    failed = [c for c in children if codes.get(c.name) != 0]
+    for child in failed:
+        print(f'pam-actuator excite: {child.name} failed (exit code {codes[child.name]}); log '
+              f'{child.log_path}:\n{child.log_tail()}', file=sys.stderr)
+    if 'summary' in outcome:
+        print(outcome['summary'])
+    if plan.record_dir is not None and (plan.record_dir / 'metadata.yaml').is_file():
+        print(f'bag: {plan.record_dir}\nnext: pam-actuator identify {plan.record_dir} '
+              '--muscle a -o a.yaml (and --muscle b -o b.yaml)')
+    if outcome.get('error'):
+        print(f'pam-actuator excite: {outcome["error"]}', file=sys.stderr)
+        return 1
+    if failed:
+        return 1
+    return 130 if outcome.get('interrupted') else 0
+
+
+def _drive(plan: _Plan, children) -> dict[str, Any]:
+    """Discovery, enable, play, disable; returns what happened (never raises on a stop)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from ..tools.exciter import EXCITER_NODE_NAME, Exciter
+    from ..tools.rosutil import StopSignal, ros_context
+
+    outcome: dict[str, Any] = {}
+    with StopSignal() as stop, ros_context() as context:
+        # no parameter services: fewer entities in each wait of the 1 kHz loop
+        node = rclpy.create_node(EXCITER_NODE_NAME, namespace=plan.namespace, context=context,
+                                 start_parameter_services=False)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        exciter = Exciter(node, plan.profile, plan.pressure_max_pa, plan.duration_s)
+        session = _Session(plan, node, executor, exciter, children, stop, outcome)
+        try:
+            session.run()
+        finally:
+            if exciter.started:
+                outcome['summary'] = 'played: ' + exciter.summary()
+            executor.remove_node(node)
+            node.destroy_node()
+    return outcome
+
+
+class _Session:
+    """The steps of :func:`_drive` around one exciter node."""
+
+    def __init__(self, plan, node, executor, exciter, children, stop, outcome) -> None:
+        from std_srvs.srv import SetBool
+
+        self.plan, self.node, self.executor = plan, node, executor
+        self.exciter, self.children, self.stop, self.outcome = exciter, children, stop, outcome
+        self.enable = node.create_client(SetBool, 'enable')
+        self._SetBool = SetBool
+        self.hardware: dict[str, Any] = {}
+
+    def spin(self, timeout_s: float = 0.05) -> None:
+        self.executor.spin_once(timeout_sec=timeout_s)
+
+    def dead(self) -> str | None:
+        for c in self.children:
+            code = c.poll()
+            if code is not None:
+                return f'{c.name} exited with code {code}:\n{c.log_tail()}'
+        return None
+
+    def run(self) -> None:
+        if not self._come_up():
+            return
+        if not self._enable():
+            return
+        self._play()
+        self._finish()
+
+    # -- 3. discovery -----------------------------------------------------------------------
+    def _missing(self) -> str | None:
+        """What is still missing, or None when everything is connected."""
+        from .. import topics
+        from ..tools.recorder import RECORDER_NODE_NAME
+        from ..tools.rosutil import full_topic
+        from ..tools.suite import NODE_NAMES
+
+        node, ns = self.node, self.plan.namespace
+        present = {n for n, space in node.get_node_names_and_namespaces() if space == ns}
+        if NODE_NAMES['hardware_interface'] not in present:
+            return f'the node {NODE_NAMES["hardware_interface"]} in {ns}'
+        if not self.enable.service_is_ready():
+            return 'the enable service'
+        for pub in self.exciter.pub:
+            if pub.get_subscription_count() < 1:
+                return f'the hardware interface on {pub.topic_name}'
+        if self.plan.record_dir is not None:
+            if RECORDER_NODE_NAME not in present:
+                return f'the node {RECORDER_NODE_NAME}'
+            for name in topics.TYPES:
+                full = full_topic(ns, name)
+                if not node.get_publishers_info_by_topic(full):
+                    continue
+                if not any(i.node_name == RECORDER_NODE_NAME
+                           for i in node.get_subscriptions_info_by_topic(full)):
+                    return f'the recorder on {full}'
+        return None
+
+    def _others(self) -> str | None:
+        """Another publisher of a pressure command (a force controller left running)."""
+        from ..tools.exciter import EXCITER_NODE_NAME
+
+        for pub in self.exciter.pub:
+            others = [i.node_name for i in self.node.get_publishers_info_by_topic(pub.topic_name)
+                      if i.node_name != EXCITER_NODE_NAME]
+            if others:
+                return (f'{", ".join(sorted(set(others)))} also publishes {pub.topic_name}: stop '
+                        'the force controllers first (the profile replaces them)')
+        return None
+
+    def _come_up(self) -> bool:
+        start = time.monotonic()
+        missing = self._missing()
+        while missing is not None:
+            if not self._still_fine('during start-up'):
+                return False
+            if time.monotonic() - start > STARTUP_TIMEOUT_S:
+                self.outcome['error'] = (f'not connected within {STARTUP_TIMEOUT_S:g} s: '
+                                         f'waiting for {missing}')
+                return False
+            self.spin()
+            missing = self._missing()
+        problem = self._others()
+        if problem:
+            self.outcome['error'] = problem
+            return False
+        if not self._read_hardware_parameters():
+            return False
+        print(f'connected in {time.monotonic() - start:.1f} s: driver '
+              f'{self.hardware["driver"]}, pressure limit '
+              f'{self.hardware["limits.pressure_max_pa"]:g} Pa', flush=True)
+        return True
+
+    def _read_hardware_parameters(self) -> bool:
+        """driver, limits.pressure_max_pa and twin.link_locked of the running node."""
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+
+        from ..cli import UsageError
+        from ..tools.exciter import check_profile
+        from ..tools.suite import NODE_NAMES
+
+        names = ['driver', 'limits.pressure_max_pa', 'twin.link_locked']
+        client = self.node.create_client(
+            GetParameters, f'{NODE_NAMES["hardware_interface"]}/get_parameters')
+        try:
+            deadline = time.monotonic() + STARTUP_TIMEOUT_S
+            future = None
+            while future is None or not future.done():
+                if not self._still_fine('during start-up') or time.monotonic() > deadline:
+                    self.outcome.setdefault('error', 'the hardware interface did not answer '
+                                            f'{client.srv_name}')
+                    return False
+                if future is None and client.service_is_ready():
+                    future = client.call_async(GetParameters.Request(names=names))
+                self.spin()
+        finally:
+            self.node.destroy_client(client)
+        values = [parameter_value_to_python(v) for v in future.result().values]
+        self.hardware = dict(zip(names, values))
+        limit = self.hardware['limits.pressure_max_pa']
+        if not isinstance(limit, float) or not math.isfinite(limit):
+            self.outcome['error'] = f'limits.pressure_max_pa of the hardware interface: {limit!r}'
+            return False
+        prof = self.exciter.profile
+        try:
+            check_profile(prof.time_s, prof.pressure_a_pa, prof.pressure_b_pa, limit,
+                          prof.source + ' (against the running hardware interface)')
+        except UsageError as e:
+            self.outcome['error'] = str(e)
+            return False
+        self.exciter.pressure_max_pa = min(self.exciter.pressure_max_pa, limit)
+        if self.hardware['driver'] == 'twin' and self.hardware['twin.link_locked'] is True:
+            print('warning: the twin\'s link is locked (twin.link_locked: true): the muscle '
+                  'lengths will not change, and identify needs length excitation', flush=True)
+        return True
+
+    def _still_fine(self, when: str) -> bool:
+        problem = self.dead()
+        if problem:
+            self.outcome['error'] = problem.replace('exited', f'exited {when}', 1)
+            return False
+        if self.stop.is_set():
+            self.outcome['interrupted'] = True
+            return False
+        return True
+
+    # -- 4. enable --------------------------------------------------------------------------
+    def _enable(self) -> bool:
+        driver = self.hardware['driver']
+        if driver != 'twin':
+            print(f'driver {driver}: waiting for your explicit enable (the force controllers '
+                  f'off, the link free, the area clear), e.g. ros2 service call '
+                  f'{self.enable.srv_name} std_srvs/srv/SetBool "{{data: true}}"; Ctrl-C '
+                  'aborts', flush=True)
+            while self.exciter.hardware_state != 'enabled':
+                if not self._still_fine('before enable'):
+                    return False
+                self.spin()
+            print('hardware interface enabled', flush=True)
+            return True
+        deadline = time.monotonic() + ENABLE_TIMEOUT_S
+        reason = ''
+        while time.monotonic() < deadline:
+            if not self._still_fine('before enable'):
+                return False
+            success, reason = self._call_enable(True)
+            if success:
+                print('hardware interface enabled (twin)', flush=True)
+                return True
+            self.stop.wait(0.2)
+        self.outcome['error'] = (f'enable refused for {ENABLE_TIMEOUT_S:g} s: '
+                                 f'{reason or "no answer"}')
+        return False
+
+    def _call_enable(self, value: bool, timeout_s: float = 5.0) -> tuple[bool, str]:
+        future = self.enable.call_async(self._SetBool.Request(data=value))
+        answer_by = time.monotonic() + timeout_s
+        while not future.done() and time.monotonic() < answer_by:
+            self.spin()
+        if future.done() and future.result() is not None:
+            return bool(future.result().success), future.result().message
+        return False, ''
+
+    # -- 5. play ----------------------------------------------------------------------------
+    def _play(self) -> None:
+        ex = self.exciter
+        print(f'playing {self.plan.duration_s:g} s', flush=True)
+        report_every_s = 10.0
+        next_report = report_every_s
+        while not ex.done:
+            if not self._still_fine('while playing'):
+                return
+            if ex.started and ex.hardware_state != 'enabled':
+                reason = f' ({ex.hardware_message})' if ex.hardware_message else ''
+                self.outcome['error'] = (f'the hardware interface went to '
+                                         f'{ex.hardware_state}{reason} at {ex.last_time_s:.4g} s '
+                                         f'of {self.plan.duration_s:g} s; the valves are in '
+                                         'its safe state')
+                self.outcome['fault'] = ex.hardware_state == 'fault'
+                return
+            self.spin()
+            if ex.last_time_s >= next_report:
+                print(f'  {ex.last_time_s:.0f} s of {self.plan.duration_s:g} s', flush=True)
+                next_report += report_every_s
+        print(f'profile played to its end ({ex.played} samples)', flush=True)
+
+    # -- 6. end -----------------------------------------------------------------------------
+    def _finish(self) -> None:
+        """Disable (the safe state), whatever happened while playing, unless a fault latched."""
+        ex = self.exciter
+        if ex.hardware_state == 'fault':
+            print('the fault stays latched (reset or enable false when you have looked)',
+                  flush=True)
+            return
+        if self.dead():
+            return
+        success, message = self._call_enable(False)
+        deadline = time.monotonic() + DISABLE_TIMEOUT_S
+        while ex.hardware_state != 'disabled' and time.monotonic() < deadline:
+            self.spin()
+        if ex.hardware_state == 'disabled':
+            print('hardware interface disabled: valves in its safe state', flush=True)
+        else:
+            self.outcome.setdefault('error', f'enable false: {message or "no answer"}; the '
+                                    f'hardware interface is {ex.hardware_state}')

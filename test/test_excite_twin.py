@@ -1,0 +1,219 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""``pam-actuator excite``: the identification profile played through the hardware interface.
+
+The end-to-end test runs what the README's real-module recipe says, on the twin in lockstep,
+as separate processes (a ROS domain of this test run, on this host only): ``identify
+--write-profile`` writes a training profile, ``excite --profile ... --start-suite --record``
+plays it through a ``hardware_interface`` process and records it, a second ``excite
+--from-twin-profile`` records a test set (both at once, in two namespaces), and ``identify
+BAG --test BAG`` fits muscle a.  The twin's write log (``faults.twin_write_log``) is what
+reached the valves.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pam_actuator import cli
+from pam_actuator.commands.excite import twin_profile
+from pam_actuator.core.model import MuscleParams
+from pam_actuator.core.params import Settings
+
+PAM = str(Path(sys.executable).parent / 'pam-actuator')
+#: 500 Hz halves the samples of each simulated second; the excitation is designed at it.
+RATE_HZ = 500.0
+TRAIN_S, TEST_S = 20.0, 8.0
+PMAX_PA = Settings()['limits.pressure_max_pa']
+
+
+@pytest.fixture
+def ros_env():
+    """A ROS domain of this test run only, on this host only."""
+    return dict(os.environ, ROS_DOMAIN_ID=str(10 + os.getpid() % 45),
+                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+
+
+def _write_log(path: Path) -> np.ndarray:
+    """The twin's write log: rows of time_s, P_a, P_b, wall_s."""
+    return np.loadtxt(path, delimiter=',', ndmin=2)
+
+
+def _commands(bag: Path) -> dict[int, tuple[float, float]]:
+    """The exciter's pressure commands in a bag, by the stamp they answer."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    out: dict[int, list[float]] = {}
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        for i, muscle in enumerate('ab'):
+            conns = [c for c in reader.connections
+                     if c.topic.endswith(f'muscle_{muscle}/pressure_command')]
+            for conn, _, raw in reader.messages(connections=conns):
+                msg = reader.deserialize(raw, conn.msgtype)
+                ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+                out.setdefault(ns, [math.nan, math.nan])[i] = msg.fluid_pressure
+    return {k: (v[0], v[1]) for k, v in out.items()}
+
+
+def _hardware_states(bag: Path) -> list[str]:
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        conns = [c for c in reader.connections if c.topic.endswith('hardware_state')]
+        return [reader.deserialize(raw, c.msgtype).data
+                for c, _, raw in reader.messages(connections=conns)]
+
+
+def test_excite_records_a_bag_that_identify_fits_within_3_percent(tmp_path, ros_env):
+    train_csv = tmp_path / 'train.csv'
+    rate = f'controller.rate_hz={RATE_HZ}'
+    done = subprocess.run([PAM, 'identify', '--write-profile', str(train_csv), '--seed', '1',
+                           '--duration-s', str(TRAIN_S), '--set', rate],
+                          capture_output=True, text=True, timeout=120, env=ros_env)
+    assert done.returncode == 0, done.stderr
+    runs = {
+        'train': ['--profile', str(train_csv)],
+        'test': ['--from-twin-profile', '--seed', '2', '--duration', str(TEST_S)],
+    }
+    procs = {}
+    for name, source in runs.items():
+        argv = [PAM, 'excite', *source, '--start-suite', '--lockstep', '--set', rate,
+                '--set', f'faults.twin_write_log={tmp_path / f"{name}_writes.csv"}',
+                '--namespace', f'/excite_{name}_{os.getpid()}', '--record',
+                str(tmp_path / f'{name}_bag'), '--log-dir', str(tmp_path / f'{name}_logs')]
+        procs[name] = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                       text=True, env=ros_env)
+    outputs = {}
+    try:
+        for name, proc in procs.items():
+            outputs[name] = proc.communicate(timeout=600)
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+    for name, proc in procs.items():
+        out, err = outputs[name]
+        print(out)
+        assert proc.returncode == 0, out + err
+        assert 'hardware_interface exited with code 0' in out, out
+        assert 'recorder exited with code 0' in out, out
+
+    for name, duration in (('train', TRAIN_S), ('test', TEST_S)):
+        # everything the hardware interface wrote to the valves: finite, within [0, P_max],
+        # the safe state (vent) last
+        w = _write_log(tmp_path / f'{name}_writes.csv')
+        assert np.all(np.isfinite(w[:, 1:3]))
+        assert w[:, 1:3].min() >= 0.0 and w[:, 1:3].max() <= PMAX_PA
+        np.testing.assert_array_equal(w[-1, 1:3], [0.0, 0.0])
+        # the exciter's commands reached the valves unchanged, sample by sample, over the
+        # profile (the rest: the safe state before enable, the enable ramp, the end)
+        commands = _commands(tmp_path / f'{name}_bag')
+        written = {int(round(t * 1e9)): (pa, pb) for t, pa, pb, _ in w}
+        same = sum(1 for ns, cmd in commands.items()
+                   if ns in written and np.allclose(written[ns], cmd, rtol=0, atol=1e-3))
+        assert same >= 0.9 * duration * RATE_HZ, (same, len(commands))
+        states = _hardware_states(tmp_path / f'{name}_bag')
+        assert 'enabled' in states and states[-1] == 'disabled', states
+
+    report, params = tmp_path / 'a.json', tmp_path / 'a.yaml'
+    done = subprocess.run([PAM, 'identify', str(tmp_path / 'train_bag'), '--test',
+                           str(tmp_path / 'test_bag'), '--muscle', 'a', '-o', str(params),
+                           '--json', str(report), '--quiet'],
+                          capture_output=True, text=True, timeout=300, env=ros_env)
+    assert done.returncode == 0, done.stdout + done.stderr
+    print(done.stdout)
+    tests = json.loads(report.read_text())['test_sets']
+    assert len(tests) == 1
+    assert tests[0]['max_error_percent'] <= 3.0, tests
+    # the written constants load as the nodes and experiments load them
+    fitted = MuscleParams.from_mapping(Settings.from_files([params]).section('model.a'))
+    assert all(math.isfinite(v) for v in fitted.as_dict().values())
+    assert fitted != MuscleParams.from_mapping(Settings().section('model.a'))
+
+
+def test_from_twin_profile_is_the_profile_identify_writes(tmp_path):
+    path = tmp_path / 'p.csv'
+    assert cli.main(['identify', '--write-profile', str(path), '--seed', '3',
+                     '--duration-s', '5']) == 0
+    from pam_actuator.tools.exciter import load_profile_csv
+
+    written = load_profile_csv(path, PMAX_PA)
+    designed = twin_profile(Settings(), 3, 5.0)
+    np.testing.assert_allclose(written.time_s, designed.time_s, atol=1e-6)
+    np.testing.assert_allclose(written.pressure_a_pa, designed.pressure_a_pa, atol=1e-5)
+    np.testing.assert_allclose(written.pressure_b_pa, designed.pressure_b_pa, atol=1e-5)
+
+
+def _profile_text(rows, header='time_s,pressure_a_pa,pressure_b_pa') -> str:
+    return '# test profile\n' + header + '\n' + '\n'.join(','.join(r) for r in rows) + '\n'
+
+
+GOOD = [('0.000', '150000', '140000'), ('0.001', '150500', '139500'),
+        ('0.002', '151000', '139000')]
+BAD = {
+    'missing column': (_profile_text([r[:2] for r in GOOD], 'time_s,pressure_a_pa'),
+                       'no column pressure_b_pa'),
+    'NaN': (_profile_text([GOOD[0], ('0.001', 'nan', '139500'), GOOD[2]]),
+            r'pressure_a_pa = nan in row 2.*finite'),
+    'not a number': (_profile_text([GOOD[0], ('0.001', '', '139500'), GOOD[2]]),
+                     r"pressure_a_pa = '' in row 2: must be a number"),
+    'above P_max': (_profile_text([GOOD[0], ('0.001', '150000', '900000'), GOOD[2]]),
+                    r'pressure_b_pa = 900000 Pa at time_s 0.001.*\[0, 800000\] Pa'),
+    'negative': (_profile_text([GOOD[0], ('0.001', '-5000', '139500'), GOOD[2]]),
+                 r'pressure_a_pa = -5000 Pa.*\[0, 800000\] Pa'),
+    'bar': (_profile_text([('0.000', '1.5', '1.4'), ('0.001', '1.505', '1.395')]),
+            'looks like bar'),
+    'kPa': (_profile_text([('0.000', '150', '140'), ('0.001', '150.5', '139.5')]),
+            'looks like kPa'),
+    'time backwards': (_profile_text([GOOD[0], GOOD[2], GOOD[1]]),
+                       'times must increase strictly'),
+    'one row': (_profile_text(GOOD[:1]), 'at least 2'),
+}
+
+
+@pytest.mark.parametrize('case', sorted(BAD))
+def test_bad_profile_is_refused_with_one_line_and_nothing_started(case, tmp_path, capsys):
+    text, match = BAD[case]
+    path = tmp_path / 'bad.csv'
+    path.write_text(text)
+    bag, logs = tmp_path / 'bag', tmp_path / 'logs'
+    code = cli.main(['excite', '--profile', str(path), '--start-suite', '--lockstep',
+                     '--record', str(bag), '--log-dir', str(logs)])
+    err = capsys.readouterr().err
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith('pam-actuator excite: error: ')
+    assert re.search(match, lines[0]), lines[0]
+    assert not bag.exists() and not logs.exists()
+
+
+def test_good_profile_loads_and_interpolates(tmp_path):
+    from pam_actuator.tools.exciter import load_profile_csv
+
+    path = tmp_path / 'good.csv'
+    path.write_text(_profile_text([(f'{5.0 + float(t):.3f}', a, b) for t, a, b in GOOD]))
+    profile = load_profile_csv(path, PMAX_PA)
+    np.testing.assert_allclose(profile.time_s, [0.0, 0.001, 0.002])
+    np.testing.assert_allclose(profile.at(0.0005), (150250.0, 139750.0))
+    assert profile.at(-1.0) == (150000.0, 140000.0)
+    assert profile.at(10.0) == (151000.0, 139000.0)
+
+
+def test_lockstep_without_start_suite_and_long_duration_are_refused(tmp_path, capsys):
+    path = tmp_path / 'good.csv'
+    path.write_text(_profile_text(GOOD))
+    assert cli.main(['excite', '--profile', str(path), '--lockstep']) == 2
+    assert '--lockstep: needs --start-suite' in capsys.readouterr().err
+    assert cli.main(['excite', '--profile', str(path), '--duration', '1']) == 2
+    assert 'longer than the profile' in capsys.readouterr().err
