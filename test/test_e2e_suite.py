@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from pam_actuator.commands.bringup import default_params_file
+from pam_actuator.commands.bringup import default_params_files
 from pam_actuator.core.experiment import run_scenario
 from pam_actuator.core.params import Settings
 from pam_actuator.core.scenarios import load_scenario
@@ -82,7 +82,7 @@ def test_suite_in_lockstep_tracks_as_offline_and_stops_cleanly(tmp_path, ros_env
 
     measured = json.loads(metrics_file.read_text())
     scenario = load_scenario(scenario_file)
-    settings = Settings.from_files([default_params_file()], {'controller.rate_hz': RATE_HZ})
+    settings = Settings.from_files(default_params_files(), {'controller.rate_hz': RATE_HZ})
     offline = run_scenario(scenario, settings).metrics
     print(f'e2e lockstep: torque_nrmse {measured["torque_nrmse"]:.4f} (offline '
           f'{offline["torque_nrmse"]:.4f}), stiffness_nrmse {measured["stiffness_nrmse"]:.4f} '

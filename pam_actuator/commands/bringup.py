@@ -55,7 +55,7 @@ def add_parser(sub) -> None:
         '--duration stops every child. Built-in scenarios: ' + ', '.join(BUILTIN) + '.')
     p.add_argument('--params', action='append', default=[], metavar='FILE',
                    help='ROS 2 parameter file for every node (repeatable, later wins; '
-                   'default: the package\'s config/pam_actuator.yaml)')
+                   'default: the package\'s config/pam_actuator.yaml and config/nodes.yaml)')
     p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
                    help='override one parameter for every node, e.g. controller.rate_hz=500')
     p.add_argument('--namespace', default='/', metavar='NS',
@@ -79,13 +79,22 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
-def default_params_file() -> Path | None:
-    """The package's config/pam_actuator.yaml: in the source tree, else in share/."""
-    here = Path(__file__).resolve().parents[2] / 'config' / 'pam_actuator.yaml'
-    if here.is_file():
-        return here
-    installed = Path(sys.prefix) / 'share' / 'pam_actuator' / 'config' / 'pam_actuator.yaml'
-    return installed if installed.is_file() else None
+#: The package's parameter files that bringup gives every node when --params is not given:
+#: the model, gains and twin, then the nodes' own settings and the suite's 500 Hz.
+DEFAULT_PARAMS = ('pam_actuator.yaml', 'nodes.yaml')
+
+
+def default_params_files() -> list[Path]:
+    """The package's :data:`DEFAULT_PARAMS` files: from the source tree, else from share/."""
+    out = []
+    for name in DEFAULT_PARAMS:
+        here = Path(__file__).resolve().parents[2] / 'config' / name
+        installed = Path(sys.prefix) / 'share' / 'pam_actuator' / 'config' / name
+        for path in (here, installed):
+            if path.is_file():
+                out.append(path)
+                break
+    return out
 
 
 def _driver_of(params_files: list[str], overrides: dict[str, Any]) -> str:
@@ -116,8 +125,7 @@ class _Plan:
 
         self.namespace = normalize_namespace(args.namespace)
         if not args.params:
-            default = default_params_file()
-            args.params = [str(default)] if default else []
+            args.params = [str(p) for p in default_params_files()]
         for path in args.params:
             if not Path(path).is_file():
                 raise UsageError(f'--params {path}: no such file')
