@@ -326,6 +326,7 @@ def test_dead_force_controller_trips_the_command_timeout(context):
         first_safe = next(w for w in hw.written if w[3] == 'fault')
         periods = (first_safe[0] - last_b) / (DT_S * 1e9)
         timeout = hw.params['command_timeout_periods']
+        print(f"command timeout: first safe write {periods:g} periods after the last answer")
         assert periods <= timeout + 1, periods
         spin_until(executor, lambda: 2 in suite.diag_levels.get('hardware', []), 10,
                    'hardware diagnostics ERROR')
@@ -352,7 +353,7 @@ def test_two_namespaces_do_not_cross(context):
         spin_sim(executor, hip, 0.1)
         knee_before = knee.samples[-1][2]
         hip.setpoint(12.0, 70.0)
-        spin_sim(executor, hip, 0.4)
+        spin_sim(executor, hip, 0.3)
         assert abs(hip.samples[-1][2] - 12.0) < 1.5
         assert hip.al.setpoints['torque'][0] == 12.0
         assert knee.al.setpoints == {'torque': None, 'stiffness': None}
@@ -360,7 +361,7 @@ def test_two_namespaces_do_not_cross(context):
         # each joint's clock is its own
         assert hip.hw._sample_ns != knee.hw._sample_ns or hip.hw._ticks == knee.hw._ticks
         knee.setpoint(-8.0, 60.0)
-        spin_sim(executor, knee, 0.4)
+        spin_sim(executor, knee, 0.3)
         assert abs(knee.samples[-1][2] + 8.0) < 1.5
         assert abs(hip.samples[-1][2] - 12.0) < 1.5
     finally:
