@@ -56,10 +56,12 @@ def context():
 class Suite:
     """One joint's three nodes and a user node, in namespace ``ns``."""
 
-    def __init__(self, ctx, executor, ns: str, patience_s: float = 2.0) -> None:
+    def __init__(self, ctx, executor, ns: str, patience_s: float = 2.0,
+                 rate_hz: float = RATE_HZ) -> None:
         self.ns = ns
+        self.dt_s = 1.0 / rate_hz
         common = ['--ros-args', '-r', f'/clock:={ns}/clock',
-                  '-p', f'controller.rate_hz:={RATE_HZ}']
+                  '-p', f'controller.rate_hz:={rate_hz}']
         sim = ['-p', 'use_sim_time:=true']
         self.hw = HardwareInterface(context=ctx, namespace=ns, cli_args=common + [
             '-p', 'lockstep:=true', '-p', 'auto_enable:=true',
@@ -98,7 +100,7 @@ class Suite:
         if self.profile is not None and self.hw.state == 'enabled':
             if self.t0_ns is None:
                 self.t0_ns = ns
-            nxt = ns + int(round(DT_S * 1e9))
+            nxt = ns + int(round(self.dt_s * 1e9))
             torque, stiffness = self.profile((nxt - self.t0_ns) * 1e-9)
             self.refs[nxt] = (torque, stiffness)
             self.pub_torque.publish(Float64(data=torque))
@@ -311,8 +313,9 @@ def test_emergency_stop_latches_and_reenable_ramps_from_measured(suite):
 
 
 def test_dead_force_controller_trips_the_command_timeout(context):
+    # at 1 kHz: the suite's other rate
     executor = SingleThreadedExecutor(context=context)
-    suite = Suite(context, executor, f'/timeout_{TAG}', patience_s=0.1)
+    suite = Suite(context, executor, f'/timeout_{TAG}', patience_s=0.1, rate_hz=1000.0)
     try:
         hw = suite.hw
         spin_until(executor, lambda: hw.state == 'enabled', 60, 'auto enable')
@@ -324,7 +327,7 @@ def test_dead_force_controller_trips_the_command_timeout(context):
         assert 'command timeout' in hw.fault_reason and 'muscle b' in hw.fault_reason
         last_b = hw._cmd[1][0]
         first_safe = next(w for w in hw.written if w[3] == 'fault')
-        periods = (first_safe[0] - last_b) / (DT_S * 1e9)
+        periods = (first_safe[0] - last_b) / (suite.dt_s * 1e9)
         timeout = hw.params['command_timeout_periods']
         print(f"command timeout: first safe write {periods:g} periods after the last answer")
         assert periods <= timeout + 1, periods
