@@ -25,6 +25,10 @@ from pam_actuator.core.params import Settings
 hypothesis_settings.register_profile(
     'pam', deadline=None, max_examples=150, derandomize=False,
     suppress_health_check=[HealthCheck.too_slow])
+#: A longer search for a quiet machine: HYPOTHESIS_PROFILE=thorough.
+hypothesis_settings.register_profile(
+    'thorough', deadline=None, max_examples=3000,
+    suppress_health_check=[HealthCheck.too_slow])
 hypothesis_settings.load_profile(os.environ.get('HYPOTHESIS_PROFILE', 'pam'))
 
 #: The repository root (the folder holding package.xml).

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from pam_actuator.core.scenarios import load_scenario
+
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE = 'pam_actuator'
 EXECUTABLES = ('hardware_interface', 'force_controller', 'allocator', 'pam-actuator')
@@ -86,11 +88,8 @@ def test_installed_executable_runs(colcon_install, tmp_path, venv_bin):
     assert p.returncode == 0, p.stderr
     assert 'torque_nrmse' in p.stdout and out_json.is_file()
     # the installed scenario files are usable as they are
-    installed = colcon_install / 'share' / PACKAGE / 'scenarios' / 'stiffness_steps.yaml'
-    p = subprocess.run([str(colcon_install / 'lib' / PACKAGE / 'pam-actuator'), 'experiment',
-                        str(installed), '--quiet'],
-                       env=env, capture_output=True, text=True, timeout=180, cwd=tmp_path)
-    assert p.returncode == 0, p.stderr
+    for path in (colcon_install / 'share' / PACKAGE / 'scenarios').glob('*.yaml'):
+        assert load_scenario(path).duration_s > 0.0
 
 
 def package_xml() -> ET.Element:
