@@ -61,12 +61,20 @@ def prepare_environment() -> dict:
 
 
 # -- children -------------------------------------------------------------------------------
+def _params_files() -> list[str]:
+    """The parameter files bringup gives every node by default (the rate is set on top)."""
+    from ..commands import bringup
+
+    if hasattr(bringup, 'default_params_files'):
+        return [str(p) for p in bringup.default_params_files()]
+    default = bringup.default_params_file()
+    return [str(default)] if default else []
+
+
 def _suite_children(namespace: str, rate_hz: float) -> list[tuple[str, list[str]]]:
-    from ..commands.bringup import default_params_file
     from ..tools.suite import NODE_NAMES, find_executable, ros_args
 
-    default = default_params_file()
-    files = [str(default)] if default else []
+    files = _params_files()
     rate = {'controller.rate_hz': float(rate_hz)}
     out = [('hardware_interface', [find_executable('hardware_interface')] + ros_args(
         namespace, NODE_NAMES['hardware_interface'], files, dict(rate, auto_enable=True)))]
@@ -80,13 +88,10 @@ def _suite_children(namespace: str, rate_hz: float) -> list[tuple[str, list[str]
 
 
 def _composed_children(namespace: str, rate_hz: float) -> list[tuple[str, list[str]]]:
-    from ..commands.bringup import default_params_file
-
-    default = default_params_file()
     argv = [sys.executable, '-m', 'pam_actuator.bench.composed', '--ros-args',
             '-r', f'__ns:={namespace}']
-    if default:
-        argv += ['--params-file', str(default)]
+    for path in _params_files():
+        argv += ['--params-file', path]
     argv += ['-p', f'controller.rate_hz:={float(rate_hz)!r}']
     return [('composed', argv)]
 
