@@ -243,3 +243,26 @@ def test_true_stiffness_is_minus_dtorque_dtheta_and_positive(theta):
     k_numeric = -(torque_at(theta + h) - torque_at(theta - h)) / (2 * h)
     assert k_numeric > 0.0
     assert base.truth().stiffness_nm_per_rad == pytest.approx(k_numeric, rel=1e-4)
+
+
+def test_air_in_a_moving_muscle_follows_the_gas_law():
+    # A slow valve (epsilon = 1 s) and a fast 20 ms move: the air the valve has not exchanged
+    # keeps P_abs V constant (isothermal), so a perturbation faster than the valve feels the
+    # gas-law stiffness that true_stiffness reports.
+    t = twin(**{'twin.link_locked': False, 'twin.gravity_mps2': 0.0, 'twin.truth_spread': 0.0,
+                'twin.valve_time_constant_s': 1.0})
+    t.reset(3e5, 3e5)
+    t.theta_rate_rad_s = 2.0
+    g, atm = t.geometry, t.config.atmosphere_pa
+    la0, lb0 = g.lengths(0.0)
+    mass_a = (3e5 + atm) * t.muscle_a.volume(la0)
+    mass_b = (3e5 + atm) * t.muscle_b.volume(lb0)
+    for _ in range(20):
+        t.step(3e5, 3e5)
+    la, lb = g.lengths(t.theta_rad)
+    pa, pb = t.pressures_pa
+    assert t.theta_rad > 0.01
+    assert pa < 3e5 - 1000.0 and pb > 3e5 + 1000.0     # a shortens (V grows), b lengthens
+    for p, model, length, mass in ((pa, t.muscle_a, la, mass_a), (pb, t.muscle_b, lb, mass_b)):
+        drift = abs((p + atm) * model.volume(length) / mass - 1.0)
+        assert drift < 0.05 * abs(p - 3e5) / (3e5 + atm), drift
