@@ -171,20 +171,26 @@ class _Plan:
         common = dict(self.overrides)
         hardware = dict(common)
         others = dict(common)
+        clock: dict[str, str] = {}
         if self.lockstep:
             hardware['lockstep'] = True
             others['use_sim_time'] = True
+            if self.namespace != '/':
+                # /clock is absolute: each lockstep joint gets its own, or two would mix
+                clock = {'/clock': f'{self.namespace}/clock'}
         exe = self.executables
         out = [('hardware_interface', [exe['hardware_interface']] + ros_args(
-            self.namespace, NODE_NAMES['hardware_interface'], self.params_files, hardware))]
+            self.namespace, NODE_NAMES['hardware_interface'], self.params_files, hardware,
+            clock))]
         for muscle in 'ab':
             name = f'force_controller_{muscle}'
             out.append((name, [exe['force_controller']] + ros_args(
                 self.namespace, NODE_NAMES[name], self.params_files,
-                dict(others, muscle=muscle))))
+                dict(others, muscle=muscle), clock)))
         # lockstep: the allocator's force references go through the setpoint player, which
         # passes them on once it has sent the next setpoint (tools.player.LockstepRelay)
-        remaps = {topics.FORCE_REFERENCES: RELAY_UPSTREAM} if self.lockstep else None
+        remaps = dict(clock, **{topics.FORCE_REFERENCES: RELAY_UPSTREAM}) if self.lockstep \
+            else None
         out.append(('allocator', [exe['allocator']] + ros_args(
             self.namespace, NODE_NAMES['allocator'], self.params_files, others, remaps)))
         if self.record_dir is not None:
