@@ -113,6 +113,19 @@ def test_on_demand_inject_and_clear():
     assert faulty.read_angle() == faulty.twin.read_angle()
 
 
+def test_relative_fault_counts_from_the_first_pressurised_write():
+    spec = parse_schedule('nan:force_a@+0.01..0.02')[0]
+    assert spec.relative and spec.start_s == 0.01
+    _, faulty = twins([spec])
+    nan_at = []
+    for k in range(100):
+        if math.isnan(faulty.read().force_a_n):
+            nan_at.append(round(faulty.time_s, 6))
+        faulty.step(*((0.0, 0.0) if k < 50 else P0))         # pressurised from k = 50 on
+    assert faulty.armed_s == pytest.approx(0.05)
+    assert nan_at == pytest.approx([0.06 + 0.001 * i for i in range(10)])
+
+
 def test_valve_watchdog_vents_after_the_timeout_and_latches_until_rearmed():
     _, faulty = twins(watchdog_s=0.02)
     faulty.step(4.0e5, 3.0e5)

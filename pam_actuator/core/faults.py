@@ -22,8 +22,9 @@ supply      (none)               the supply pressure is ``value`` Pa (supply los
 
 Sensor channels: ``angle``, ``force_a``, ``force_b``, ``pressure_a``, ``pressure_b``.
 A schedule in text form (parameter ``faults.inject``) is a ``;``-separated list of
-``KIND[:CHANNEL][=VALUE]@START[..END]`` (twin time, s), e.g.
-``nan:force_a@2.0; supply=0@3..4.5``.
+``KIND[:CHANNEL][=VALUE]@[+]START[..END]`` (twin time, s; with ``+`` counted from the first
+write that pressurises a valve, i.e. from the first enable), e.g.
+``nan:force_a@2.0; supply=0@+3..4.5``.
 
 The wrapper also models the valve driver's own firmware watchdog, which the real module must
 have, because no ROS process can vent after it has died: if no fresh command reaches the
@@ -101,6 +102,9 @@ class FaultSpec:
         Twin time at which the fault begins, s.
     end_s : float > start_s
         Twin time at which it ends, s (``inf``: never).
+    relative : bool
+        Count ``start_s`` and ``end_s`` from the first write that pressurises a valve (the first
+        command > 0 Pa, i.e. once the joint has been enabled) instead of from twin time 0.
     """
 
     kind: str
@@ -108,6 +112,7 @@ class FaultSpec:
     value: float = 0.0
     start_s: float = 0.0
     end_s: float = math.inf
+    relative: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in FAULT_KINDS:
@@ -136,12 +141,14 @@ class FaultSpec:
         return self.start_s <= time_s < self.end_s
 
 
-_SCHEDULE_FORM = ('KIND[:CHANNEL][=VALUE]@START[..END] with KIND one of '
+_SCHEDULE_FORM = ('KIND[:CHANNEL][=VALUE]@[+]START[..END] with KIND one of '
                   + ', '.join(FAULT_KINDS))
 
 
 def parse_schedule(text: str, key: str = 'faults.inject') -> tuple[FaultSpec, ...]:
-    """Parse ``KIND[:CHANNEL][=VALUE]@START[..END]; ...`` into fault specs.
+    """Parse ``KIND[:CHANNEL][=VALUE]@[+]START[..END]; ...`` into fault specs.
+
+    ``@+`` counts the times from the first write that pressurises a valve (``relative``).
 
     Raises :class:`~pam_actuator.core.params.ParameterError` naming ``key``, the offending
     entry and the allowed form.
@@ -156,9 +163,10 @@ def parse_schedule(text: str, key: str = 'faults.inject') -> tuple[FaultSpec, ..
                 raise ValueError('no @START')
             head, _, value = head.partition('=')
             kind, _, channel = head.partition(':')
-            start, _, end = when.partition('..')
+            relative = when.startswith('+')
+            start, _, end = when.lstrip('+').partition('..')
             out.append(FaultSpec(kind, channel, float(value) if value else 0.0, float(start),
-                                 float(end) if end else math.inf))
+                                 float(end) if end else math.inf, relative))
         except ValueError as e:
             raise ParameterError(f'{key} entry {entry!r}: {e}; must be {_SCHEDULE_FORM}') from e
     return tuple(out)
@@ -195,6 +203,8 @@ class FaultyTwin:
         #: The pressures (Pa) that were last applied to the valves, after the watchdog.
         self.last_write_pa = (0.0, 0.0)
         self._log = open(write_log, 'a', buffering=1 << 16) if write_log else None
+        #: Twin time of the first write that pressurised a valve (origin of relative faults).
+        self.armed_s: float | None = None
 
     @classmethod
     def from_settings(cls, settings, twin: Twin | None = None) -> 'FaultyTwin':
@@ -230,7 +240,13 @@ class FaultyTwin:
     def active_faults(self) -> list[FaultSpec]:
         """The faults on at the present twin time."""
         t = self.twin.time_s
-        return [f for f in self.faults if f.active(t)]
+        return [f for f in self.faults if self._on(f, t)]
+
+    def _on(self, f: FaultSpec, t: float) -> bool:
+        if not f.relative:
+            return f.active(t)
+        # a nanosecond keeps the difference of two multiples of dt from rounding below start
+        return self.armed_s is not None and f.active(t - self.armed_s + 1e-9)
 
     # -- the Twin interface -----------------------------------------------------------------
     @property
@@ -281,6 +297,7 @@ class FaultyTwin:
         """Reset the twin; faults stay scheduled, the watchdog re-arms."""
         self.twin.reset(pressure_a_pa, pressure_b_pa)
         self._frozen.clear()
+        self.armed_s = None
         self.rearm()
 
     def truth(self):
@@ -301,7 +318,7 @@ class FaultyTwin:
         t = m.time_s
         pa, pb = m.pressure_a_pa, m.pressure_b_pa
         for f in self.faults:
-            if f.kind == 'leak' and f.active(t):
+            if f.kind == 'leak' and self._on(f, t):
                 # the valve's sensor sits at its port, upstream of the leak
                 if f.channel == 'a':
                     pa /= 1.0 - f.value
@@ -332,9 +349,11 @@ class FaultyTwin:
             self.watchdog_tripped = True
         if self.watchdog_tripped:
             cmd_a = cmd_b = 0.0
+        if self.armed_s is None and (cmd_a > 0.0 or cmd_b > 0.0):
+            self.armed_s = t
         supply = twin.config.supply_pressure_pa
         for f in self.faults:
-            if not f.active(t):
+            if not self._on(f, t):
                 continue
             if f.kind == 'supply':
                 supply = f.value
@@ -354,7 +373,7 @@ class FaultyTwin:
 
     def _corrupt(self, channel: str, value: float, t: float) -> float:
         for f in self.faults:
-            if f.channel != channel or not f.active(t):
+            if f.channel != channel or not self._on(f, t):
                 continue
             kind = f.kind
             if kind == 'nan':
@@ -366,7 +385,8 @@ class FaultyTwin:
             elif kind == 'offset':
                 value = value + f.value
             elif kind == 'drift':
-                value = value + f.value * (t - f.start_s)
+                origin = self.armed_s if f.relative else 0.0
+                value = value + f.value * (t - origin - f.start_s)
         return value
 
 

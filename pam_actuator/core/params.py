@@ -258,8 +258,9 @@ def _build_spec() -> dict[str, ParamSpec]:
                   'twin only: file to which every valve write is appended as time_s,P_a,P_b,'
                   'wall_s (tests read it); empty: none', read_only=True),
         ParamSpec('faults.inject', '', '',
-                  'twin only: faults to inject, KIND[:CHANNEL][=VALUE]@START[..END]; ... '
-                  '(twin time, s; see core.faults)', read_only=True),
+                  'twin only: faults to inject, KIND[:CHANNEL][=VALUE]@[+]START[..END]; ... '
+                  '(twin time, s; + counts from the first pressurised write; see core.faults)',
+                  read_only=True),
         # -- the simulated twin --------------------------------------------------------------
         ParamSpec('twin.seed', 1, '', 'seed of the twin\'s truth draw and sensor noise', 0,
                   2 ** 31 - 1),
