@@ -153,6 +153,7 @@ class HardwareInterface(Node):
         self._closed = False
         self._waiting_since = time.monotonic()
         self._patience_out = False
+        self._patience_index = 0
         self._started = False
         self._start_wall = time.monotonic()
         #: Every driver write: (sample stamp ns, P_a Pa, P_b Pa, state); tests and diagnostics.
@@ -335,6 +336,11 @@ class HardwareInterface(Node):
             if old is not None and index < old[2]:
                 return                                         # an older answer, overtaken
             self._cmd[i] = (ns, pressure, index)
+            if self._patience_out and all(c is not None and c[2] >= self._patience_index
+                                          for c in self._cmd):
+                # Both controllers answer again (late): wait for answers once more instead of
+                # stepping on at the timer's pace, which they could then never catch up with.
+                self._patience_out = False
             if self.lockstep and self._answered() and (self.state == ENABLED
                                                        or self._auto_pending):
                 if self._auto_pending:
@@ -373,7 +379,7 @@ class HardwareInterface(Node):
                     return                                     # else the answer ticks at once
                 if (self._patience_out or time.monotonic() - self._waiting_since
                         > self.params['lockstep_patience_s']):
-                    self._patience_out = True
+                    self._patience_expired()
                     self._tick()
                 return
             # Not enabled: paced at the real-time rate, but still behind the answers (so that
@@ -383,10 +389,16 @@ class HardwareInterface(Node):
                 self._tick()
             elif (self._patience_out or time.monotonic() - self._waiting_since
                     > self.params['lockstep_patience_s']):
-                self._patience_out = True
+                self._patience_expired()
                 self._tick()
         except Exception as e:
             self._callback_fault('timer', e)
+
+    def _patience_expired(self) -> None:
+        """Lockstep: step on without the answers, at the timer's pace, until both answer."""
+        if not self._patience_out:
+            self._patience_out = True
+            self._patience_index = self._index
 
     def _graph_ready(self) -> bool:
         """Lockstep start: the suite's nodes see the samples and answer on both commands."""
@@ -405,7 +417,7 @@ class HardwareInterface(Node):
                 self._overruns += 1
         self._last_tick_wall = t0
         try:
-            if self._auto_pending and not self.lockstep and self._fresh(0) and self._fresh(1):
+            if self._auto_pending and self._fresh(0) and self._fresh(1):
                 self.enable()
             if self.state == ENABLED:
                 late = [m for i, m in enumerate('ab') if not self._fresh(i)]
