@@ -61,21 +61,30 @@ def prepare_environment() -> dict:
 
 
 # -- children -------------------------------------------------------------------------------
-def _params_files() -> list[str]:
-    """The parameter files bringup gives every node by default (the rate is set on top)."""
+def _params_files(rate_hz: float) -> list[str]:
+    """The parameter files bringup gives every node by default, then one with the rate.
+
+    The rate goes in a file of its own, last: a ``-p controller.rate_hz:=...`` after
+    ``--params-file config/nodes.yaml`` was seen not to override the file's 500 Hz.
+    """
     from ..commands import bringup
 
     if hasattr(bringup, 'default_params_files'):
-        return [str(p) for p in bringup.default_params_files()]
-    default = bringup.default_params_file()
-    return [str(default)] if default else []
+        files = [str(p) for p in bringup.default_params_files()]
+    else:
+        default = bringup.default_params_file()
+        files = [str(default)] if default else []
+    path = Path(tempfile.gettempdir()) / f'pam_actuator_bench_rate_{float(rate_hz):g}hz.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    controller:\n'
+                    f'      rate_hz: {float(rate_hz)!r}\n')
+    return files + [str(path)]
 
 
 def _suite_children(namespace: str, rate_hz: float) -> list[tuple[str, list[str]]]:
     from ..tools.suite import NODE_NAMES, find_executable, ros_args
 
-    files = _params_files()
-    rate = {'controller.rate_hz': float(rate_hz)}
+    files = _params_files(rate_hz)
+    rate: dict = {}
     out = [('hardware_interface', [find_executable('hardware_interface')] + ros_args(
         namespace, NODE_NAMES['hardware_interface'], files, dict(rate, auto_enable=True)))]
     for m in 'ab':
@@ -90,9 +99,8 @@ def _suite_children(namespace: str, rate_hz: float) -> list[tuple[str, list[str]
 def _composed_children(namespace: str, rate_hz: float) -> list[tuple[str, list[str]]]:
     argv = [sys.executable, '-m', 'pam_actuator.bench.composed', '--ros-args',
             '-r', f'__ns:={namespace}']
-    for path in _params_files():
+    for path in _params_files(rate_hz):
         argv += ['--params-file', path]
-    argv += ['-p', f'controller.rate_hz:={float(rate_hz)!r}']
     return [('composed', argv)]
 
 
@@ -249,6 +257,7 @@ def analyse(arrivals_a: list, arrivals_b: list, ticks_ns: list, rate_hz: float,
     return {'latency_p50_us': _percentile(latencies_us, 50.0),
             'latency_p99_us': _percentile(latencies_us, 99.0),
             'samples': len(ticks),
+            'tick_rate_hz': len(ticks) / ((t1 - t0) * 1e-9) if t1 > t0 else None,
             'samples_answered': len(both),
             'periods': periods,
             'deadline_miss_fraction': min(1.0, max(0.0, 1.0 - met / periods))}
@@ -346,6 +355,7 @@ def side_by_side(duration_s: float, rate_hz: float = 1000.0, composed: bool = Tr
                                             if c['latency_p50_us'] and f['latency_p50_us']
                                             else None),
             'composed_deadline_miss_fraction': c['deadline_miss_fraction'],
+            'composed_tick_rate_hz': c['tick_rate_hz'],
             'composed_cpu_percent': c['cpu_percent'].get('composed'),
         })
     if suite in r and floor in r:
@@ -360,6 +370,8 @@ def side_by_side(duration_s: float, rate_hz: float = 1000.0, composed: bool = Tr
             'side_by_side_deadline_miss_fraction': s['deadline_miss_fraction'],
             'floor_deadline_miss_fraction': f['deadline_miss_fraction'],
             'side_by_side_samples': s['samples'],
+            'side_by_side_tick_rate_hz': s['tick_rate_hz'],
+            'floor_tick_rate_hz': f['tick_rate_hz'],
             'side_by_side_samples_answered': s['samples_answered'],
             'side_by_side_cpu_percent': s['cpu_percent'],
             'hardware_states_seen': s['hardware_states'],
@@ -380,6 +392,7 @@ def suite_alone(duration_s: float, rate_hz: float = 1000.0) -> dict:
                     'alone_loop_latency_p99_us': s['latency_p99_us'],
                     'alone_periods': s['periods'],
                     'alone_samples': s['samples'],
+                    'alone_tick_rate_hz': s['tick_rate_hz'],
                     'alone_samples_answered': s['samples_answered'],
                     'alone_hardware_states_seen': s['hardware_states']})
     return out
