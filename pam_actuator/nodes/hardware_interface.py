@@ -535,6 +535,15 @@ class HardwareInterface(Node):
         self._measurement = m
         if self.pub_clock is not None:
             self.pub_clock.publish(self._ClockMsg(clock=stamp))
+        # joint_states first: the allocator computes eq. (6) on muscle_pressures at the angle
+        # of the joint_states with the same stamp, and pressures that come first are dropped
+        jj = self._JointState()
+        jj.header.stamp = stamp
+        jj.name = [topics.JOINT_NAME]
+        jj.position = [theta]
+        jj.velocity = [rate]
+        jj.effort = [self.geometry.torque(m.force_a_n, m.force_b_n)]
+        self.pub_joint.publish(jj)
         js = self._JointState()
         js.header.stamp = stamp
         js.header.frame_id = ''
@@ -549,13 +558,6 @@ class HardwareInterface(Node):
         jp.name = names
         jp.effort = [m.pressure_a_pa, m.pressure_b_pa]
         self.pub_pressures.publish(jp)
-        jj = self._JointState()
-        jj.header.stamp = stamp
-        jj.name = [topics.JOINT_NAME]
-        jj.position = [theta]
-        jj.velocity = [rate]
-        jj.effort = [self.geometry.torque(m.force_a_n, m.force_b_n)]
-        self.pub_joint.publish(jj)
         if self._has_truth:
             t = self.driver.truth()
             tla, tlb = self.geometry.lengths(t.theta_rad)
