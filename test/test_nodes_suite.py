@@ -371,3 +371,42 @@ def test_two_namespaces_do_not_cross(context):
         hip.destroy()
         knee.destroy()
         executor.shutdown()
+
+
+def test_allocator_estimates_eq6_whichever_part_of_a_sample_comes_first(context):
+    executor = SingleThreadedExecutor(context=context)
+    ns = f'/alloc_{TAG}'
+    al = AllocatorNode(context=context, namespace=ns)
+    user = rclpy.create_node('user', context=context, namespace=ns)
+    got: list[float] = []
+    pub_joint = user.create_publisher(JointState, 'joint_states', qos_sample())
+    pub_p = user.create_publisher(JointState, 'muscle_pressures', qos_sample())
+    user.create_subscription(Float64, 'stiffness_estimate', lambda m: got.append(m.data),
+                             qos_sample())
+    for node in (al, user):
+        executor.add_node(node)
+    try:
+        spin_until(executor, lambda: pub_joint.get_subscription_count() >= 1
+                   and pub_p.get_subscription_count() >= 1 and al.count_publishers(
+                       f'{ns}/stiffness_estimate') >= 1, 30, 'discovery')
+        cases = [(1, 0.05, 3.0e5, 2.0e5, 'pressures first'),
+                 (2, -0.1, 2.5e5, 4.0e5, 'joint first')]
+        for k, theta, pa, pb, order in cases:
+            joint = JointState(name=['joint'], position=[theta], velocity=[0.0], effort=[0.0])
+            joint.header.stamp = to_time_msg(k * 2_000_000)
+            press = JointState(name=['muscle_a', 'muscle_b'], effort=[pa, pb])
+            press.header.stamp = joint.header.stamp
+            first, second = ((pub_p, press), (pub_joint, joint))[::1 if k == 1 else -1]
+            first[0].publish(first[1])
+            for _ in range(20):
+                executor.spin_once(timeout_sec=0.005)
+            second[0].publish(second[1])
+            spin_until(executor, lambda: len(got) == k, 20, f'the estimate ({order})')
+            expected = al.allocator.stiffness_estimate(pa, pb, theta)      # eq. (6), core
+            assert got[-1] == pytest.approx(expected, rel=1e-12), order
+            assert 20.0 < got[-1] < 400.0
+    finally:
+        for node in (al, user):
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()

@@ -86,6 +86,8 @@ class AllocatorNode(Node):
         self.stiffness_ref_nm_per_rad: float | None = None
         self.allocation = None
         self._angles: OrderedDict[int, float] = OrderedDict()
+        # pressures whose joint_states sample has not come yet (topics are not ordered)
+        self._pending_pressures: OrderedDict[int, tuple[float, float]] = OrderedDict()
         self._k_est: float | None = None
         self._measured_torque = 0.0
         self.refused = {'torque': 0, 'stiffness': 0}
@@ -219,6 +221,9 @@ class AllocatorNode(Node):
             self._angles[ns] = theta
             while len(self._angles) > _KEEP:
                 self._angles.popitem(last=False)
+            waiting = self._pending_pressures.pop(ns, None)
+            if waiting is not None:
+                self._estimate(waiting, theta)
             self._measured_torque = torque
             k_meas = self._k_est if self._k_est is not None else self._limits('stiffness')[0]
             p = self.params
@@ -249,15 +254,24 @@ class AllocatorNode(Node):
                 if self._throttle('muscle_pressures'):
                     self.get_logger().warning('muscle_pressures sample refused: not finite')
                 return
-            theta = self._angles.get(stamp_ns(msg.header.stamp))
-            if theta is None:
-                return                                   # its joint_states not seen (yet)
-            k = self.allocator.stiffness_estimate(msg.effort[0], msg.effort[1], theta)
-            if math.isfinite(k):
-                self._k_est = k
-                self.pub_k_est.publish(self._Float64(data=k))
+            ns = stamp_ns(msg.header.stamp)
+            pressures = (msg.effort[0], msg.effort[1])
+            theta = self._angles.get(ns)
+            if theta is None:                            # its joint_states not seen yet
+                self._pending_pressures[ns] = pressures
+                while len(self._pending_pressures) > _KEEP:
+                    self._pending_pressures.popitem(last=False)
+                return
+            self._estimate(pressures, theta)
         except Exception as e:
             self._callback_fault('muscle_pressures', e)
+
+    def _estimate(self, pressures: tuple[float, float], theta: float) -> None:
+        """Publish eq. (6) at the measured pressures (Pa) and angle (rad) of one sample."""
+        k = self.allocator.stiffness_estimate(pressures[0], pressures[1], theta)
+        if math.isfinite(k):
+            self._k_est = k
+            self.pub_k_est.publish(self._Float64(data=k))
 
     # -- diagnostics ----------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
