@@ -18,9 +18,11 @@ Order of events:
    loop (the allocator's force references pass through the player, which sends the setpoint
    of the next sample first: :class:`~pam_actuator.tools.player.LockstepRelay`); then the
    suite runs on until ``--duration`` or Ctrl-C/SIGTERM;
-6. stop: the recorder first (the bag ends with the run, not with the shutdown), then the
-   nodes: SIGINT to each group, then SIGTERM, then SIGKILL;
-7. plot and metrics from the bag, if asked; the exit code is non-zero if a child failed.
+6. stop: the recorder first (the bag ends with the run, not with the shutdown), then
+   ``enable false`` (the safe state), then the nodes: SIGINT to each group, then SIGTERM,
+   then SIGKILL;
+7. plot and metrics from the bag, if asked; the exit code is 1 if a child failed or the
+   hardware interface went to fault during the run.
 """
 
 from __future__ import annotations
