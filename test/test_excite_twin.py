@@ -27,12 +27,15 @@ from pam_actuator import cli
 from pam_actuator.commands.excite import twin_profile
 from pam_actuator.core.model import MuscleParams
 from pam_actuator.core.params import Settings
+from pam_actuator.tools.exciter import load_profile_csv
 
 PAM = str(Path(sys.executable).parent / 'pam-actuator')
 #: 500 Hz halves the samples of each simulated second; the excitation is designed at it.
 RATE_HZ = 500.0
-TRAIN_S, TEST_S = 20.0, 8.0
+TRAIN_S, TEST_S = 12.0, 10.0
 PMAX_PA = Settings()['limits.pressure_max_pa']
+#: The hardware interface's blend from the measured pressures after enable (config/nodes.yaml).
+ENABLE_RAMP_S = 0.2
 
 
 @pytest.fixture
@@ -45,33 +48,6 @@ def ros_env():
 def _write_log(path: Path) -> np.ndarray:
     """The twin's write log: rows of time_s, P_a, P_b, wall_s."""
     return np.loadtxt(path, delimiter=',', ndmin=2)
-
-
-def _commands(bag: Path) -> dict[int, tuple[float, float]]:
-    """The exciter's pressure commands in a bag, by the stamp they answer."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    out: dict[int, list[float]] = {}
-    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        for i, muscle in enumerate('ab'):
-            conns = [c for c in reader.connections
-                     if c.topic.endswith(f'muscle_{muscle}/pressure_command')]
-            for conn, _, raw in reader.messages(connections=conns):
-                msg = reader.deserialize(raw, conn.msgtype)
-                ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-                out.setdefault(ns, [math.nan, math.nan])[i] = msg.fluid_pressure
-    return {k: (v[0], v[1]) for k, v in out.items()}
-
-
-def _hardware_states(bag: Path) -> list[str]:
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        conns = [c for c in reader.connections if c.topic.endswith('hardware_state')]
-        return [reader.deserialize(raw, c.msgtype).data
-                for c, _, raw in reader.messages(connections=conns)]
 
 
 def test_excite_records_a_bag_that_identify_fits_within_3_percent(tmp_path, ros_env):
@@ -103,27 +79,33 @@ def test_excite_records_a_bag_that_identify_fits_within_3_percent(tmp_path, ros_
                 proc.kill()
     for name, proc in procs.items():
         out, err = outputs[name]
-        print(out)
+        print(out, err)
         assert proc.returncode == 0, out + err
         assert 'hardware_interface exited with code 0' in out, out
         assert 'recorder exited with code 0' in out, out
 
-    for name, duration in (('train', TRAIN_S), ('test', TEST_S)):
+    profiles = {'train': load_profile_csv(train_csv, PMAX_PA),
+                'test': twin_profile(Settings().replace({'controller.rate_hz': RATE_HZ}), 2,
+                                     TEST_S)}
+    for name, profile in profiles.items():
         # everything the hardware interface wrote to the valves: finite, within [0, P_max],
         # the safe state (vent) last
         w = _write_log(tmp_path / f'{name}_writes.csv')
         assert np.all(np.isfinite(w[:, 1:3]))
         assert w[:, 1:3].min() >= 0.0 and w[:, 1:3].max() <= PMAX_PA
         np.testing.assert_array_equal(w[-1, 1:3], [0.0, 0.0])
-        # the exciter's commands reached the valves unchanged, sample by sample, over the
-        # profile (the rest: the safe state before enable, the enable ramp, the end)
-        commands = _commands(tmp_path / f'{name}_bag')
-        written = {int(round(t * 1e9)): (pa, pb) for t, pa, pb, _ in w}
-        same = sum(1 for ns, cmd in commands.items()
-                   if ns in written and np.allclose(written[ns], cmd, rtol=0, atol=1e-3))
-        assert same >= 0.9 * duration * RATE_HZ, (same, len(commands))
-        states = _hardware_states(tmp_path / f'{name}_bag')
-        assert 'enabled' in states and states[-1] == 'disabled', states
+        # after the enable ramp, every sample of the profile reached the valves as designed:
+        # the write at sample stamp t is the profile at t - t0
+        t0_ns = int(re.search(r'profile time 0 = sample stamp (\d+) ns', outputs[name][0])[1])
+        t_s = (np.round(w[:, 0] * 1e9).astype(np.int64) - t0_ns) * 1e-9
+        sel = (t_s >= ENABLE_RAMP_S + 0.01) & (t_s <= profile.duration_s)
+        expected = np.array([profile.at(t) for t in t_s[sel]])
+        assert sel.sum() >= (profile.duration_s - ENABLE_RAMP_S - 0.02) * RATE_HZ
+        np.testing.assert_allclose(w[sel, 1:3], expected, rtol=0, atol=1e-3)
+        # the exciter enabled it and disabled it at the end, before the process was stopped
+        log = (tmp_path / f'{name}_logs' / 'hardware_interface.log').read_text()
+        assert log.index('disabled -> enabled') < log.index('enabled -> disabled'), log
+        assert 'fault' not in log.split('enabled -> disabled')[0].split('disabled -> enabled')[1]
 
     report, params = tmp_path / 'a.json', tmp_path / 'a.yaml'
     done = subprocess.run([PAM, 'identify', str(tmp_path / 'train_bag'), '--test',
@@ -145,8 +127,6 @@ def test_from_twin_profile_is_the_profile_identify_writes(tmp_path):
     path = tmp_path / 'p.csv'
     assert cli.main(['identify', '--write-profile', str(path), '--seed', '3',
                      '--duration-s', '5']) == 0
-    from pam_actuator.tools.exciter import load_profile_csv
-
     written = load_profile_csv(path, PMAX_PA)
     designed = twin_profile(Settings(), 3, 5.0)
     np.testing.assert_allclose(written.time_s, designed.time_s, atol=1e-6)
@@ -199,8 +179,6 @@ def test_bad_profile_is_refused_with_one_line_and_nothing_started(case, tmp_path
 
 
 def test_good_profile_loads_and_interpolates(tmp_path):
-    from pam_actuator.tools.exciter import load_profile_csv
-
     path = tmp_path / 'good.csv'
     path.write_text(_profile_text([(f'{5.0 + float(t):.3f}', a, b) for t, a, b in GOOD]))
     profile = load_profile_csv(path, PMAX_PA)

@@ -38,7 +38,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .common import settings_from_args
+from ..core.params import Settings
 
 #: Profile length designed by ``--from-twin-profile`` without ``--duration``, s (as
 #: ``identify``'s training set).
@@ -77,9 +77,9 @@ def add_parser(sub) -> None:
     p.add_argument('--namespace', default='/', metavar='NS',
                    help='namespace of the hardware interface, e.g. /knee (default: /)')
     p.add_argument('--params', action='append', default=[], metavar='FILE',
-                   help='ROS 2 parameter file (repeatable, later wins): the limits and model '
-                   'here, and the hardware interface\'s with --start-suite (default: the '
-                   'package\'s config/pam_actuator.yaml)')
+                   help='ROS 2 parameter file (repeatable, later wins): the limits, model and '
+                   'rate here, and the hardware interface\'s with --start-suite (there by '
+                   'default bringup\'s: config/pam_actuator.yaml and config/nodes.yaml)')
     p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
                    help='override one parameter, e.g. controller.rate_hz=500')
     p.add_argument('--record', default=None, metavar='DIR',
@@ -104,7 +104,7 @@ class _Plan:
         from ..tools.exciter import load_profile_csv
         from ..tools.rosutil import normalize_namespace
         from ..tools.suite import find_executable
-        from .bringup import default_params_file
+        from .bringup import default_params_files
         from .record import check_duration, check_new_bag_dir
 
         self.namespace = normalize_namespace(args.namespace)
@@ -115,10 +115,15 @@ class _Plan:
         for path in args.params:
             if not Path(path).is_file():
                 raise UsageError(f'--params {path}: no such file')
+        # a suite started here gets bringup's files (the model, the nodes' settings, its rate)
+        params = list(args.params)
+        if args.start_suite and not params:
+            params = [str(p) for p in default_params_files()]
+        self.params_files = [str(Path(p).resolve()) for p in params]
         # the free link is what the identification excitation is designed for
         self.overrides: dict[str, Any] = {'twin.link_locked': False}
         self.overrides.update(dict(parse_override(text) for text in args.set))
-        self.settings = settings_from_args(args, {'twin.link_locked': False})
+        self.settings = Settings.from_files(self.params_files, self.overrides)
         self.pressure_max_pa = float(self.settings['limits.pressure_max_pa'])
         if args.from_twin_profile:
             self.profile = twin_profile(self.settings, args.seed,
@@ -133,11 +138,6 @@ class _Plan:
         self.start_suite = bool(args.start_suite)
         self.lockstep = bool(args.lockstep)
         self.record_dir = check_new_bag_dir(args.record, '--record') if args.record else None
-        params = list(args.params)
-        if self.start_suite and not params:
-            default = default_params_file()
-            params = [str(default)] if default else []
-        self.params_files = [str(Path(p).resolve()) for p in params]
         self.executables = {}
         if self.start_suite:
             self.executables['hardware_interface'] = find_executable('hardware_interface')
@@ -217,12 +217,33 @@ def run(args: argparse.Namespace) -> int:
     if plan.record_dir is not None and (plan.record_dir / 'metadata.yaml').is_file():
         print(f'bag: {plan.record_dir}\nnext: pam-actuator identify {plan.record_dir} '
               '--muscle a -o a.yaml (and --muscle b -o b.yaml)')
+        _check_bag(plan.record_dir, outcome.get('played'))
     if outcome.get('error'):
         print(f'pam-actuator excite: {outcome["error"]}', file=sys.stderr)
         return 1
     if failed:
         return 1
     return 130 if outcome.get('interrupted') else 0
+
+
+def _check_bag(path: Path, played) -> None:
+    """Warn if the bag lacks samples of the play (a recorder that fell behind the loop)."""
+    from ..tools.exciter import recorded_samples
+
+    if not played or played[1] is None:
+        return
+    start_ns, end_ns, count = played
+    try:
+        held = recorded_samples(path, start_ns, end_ns)
+    except Exception as e:  # rosbags raises several unrelated types for unreadable bags
+        print(f'warning: cannot read back {path}: {e}', file=sys.stderr)
+        return
+    if held < count:
+        print(f'warning: the bag holds {held} of the {count} samples played '
+              f'({100.0 * held / count:.1f} %): the recorder fell behind the loop; identify '
+              'uses what is there', file=sys.stderr)
+    else:
+        print(f'the bag holds all {count} samples played')
 
 
 def _drive(plan: _Plan, children) -> dict[str, Any]:
@@ -247,6 +268,7 @@ def _drive(plan: _Plan, children) -> dict[str, Any]:
         finally:
             if exciter.started:
                 outcome['summary'] = 'played: ' + exciter.summary()
+                outcome['played'] = (exciter.t0_ns, exciter.end_ns, exciter.played)
             executor.remove_node(node)
             node.destroy_node()
     return outcome
@@ -443,6 +465,7 @@ class _Session:
         print(f'playing {self.plan.duration_s:g} s', flush=True)
         report_every_s = 10.0
         next_report = report_every_s
+        announced = False
         while not ex.done:
             if not self._still_fine('while playing'):
                 return
@@ -455,6 +478,9 @@ class _Session:
                 self.outcome['fault'] = ex.hardware_state == 'fault'
                 return
             self.spin()
+            if ex.started and not announced:
+                announced = True
+                print(f'profile time 0 = sample stamp {ex.t0_ns} ns', flush=True)
             if ex.last_time_s >= next_report:
                 print(f'  {ex.last_time_s:.0f} s of {self.plan.duration_s:g} s', flush=True)
                 next_report += report_every_s

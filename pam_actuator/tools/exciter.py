@@ -31,7 +31,7 @@ from .. import topics
 from ..errors import UsageError
 
 __all__ = ['Profile', 'load_profile_csv', 'check_profile', 'Exciter', 'EXCITER_NODE_NAME',
-           'PROFILE_COLUMNS']
+           'PROFILE_COLUMNS', 'recorded_samples']
 
 #: Node name of the exciter (in the suite's namespace).
 EXCITER_NODE_NAME = 'pam_excite'
@@ -166,6 +166,23 @@ def load_profile_csv(path: str | Path, pressure_max_pa: float) -> Profile:
     return check_profile(data[:, 0], data[:, 1], data[:, 2], pressure_max_pa, str(path))
 
 
+def recorded_samples(bag: str | Path, start_ns: int, end_ns: int) -> int:
+    """How many ``muscle_states`` samples with stamps in ``[start_ns, end_ns]`` a bag holds
+    (to see whether the recorder kept up with the loop).  Needs ``rosbags``, not ROS."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    stamps = set()
+    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        conns = [c for c in reader.connections if c.topic.endswith('/' + topics.MUSCLE_STATES)]
+        for conn, _, raw in reader.messages(connections=conns):
+            stamp = reader.deserialize(raw, conn.msgtype).header.stamp
+            ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+            if start_ns <= ns <= end_ns:
+                stamps.add(ns)
+    return len(stamps)
+
+
 class _Range:
     """Running min and max of one measured signal."""
 
@@ -232,6 +249,8 @@ class Exciter:
         #: The hardware status message of ``diagnostics`` (holds the fault reason).
         self.hardware_message = ''
         self.t0_ns: int | None = None
+        #: Stamp of the last sample answered within the profile, ns.
+        self.end_ns: int | None = None
         self.last_time_s = 0.0
         self.answered = 0
         self.played = 0
@@ -318,6 +337,7 @@ class Exciter:
             self.last_time_s = t_s
             if t_s <= self.duration_s:
                 self.played += 1
+                self.end_ns = ns
                 for key, value in zip(('pressure_a_pa', 'pressure_b_pa', 'force_a_n',
                                        'force_b_n'), entry['pressure'] + entry['states']):
                     if math.isfinite(value):
