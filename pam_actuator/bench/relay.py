@@ -52,7 +52,15 @@ def _make_node(role: str, muscle: str, rate_hz: float):
         clock = node.get_clock()
 
         def tick() -> None:
+            # the order of hardware_interface: joint_states first (the allocator's input)
             stamp = clock.now().to_msg()
+            jj = JointState()
+            jj.header.stamp = stamp
+            jj.name = [topics.JOINT_NAME]
+            jj.position = [0.0]
+            jj.velocity = [0.0]
+            jj.effort = [0.0]
+            pub_joint.publish(jj)
             js = JointState()
             js.header.stamp = stamp
             js.name = names
@@ -65,13 +73,6 @@ def _make_node(role: str, muscle: str, rate_hz: float):
             jp.name = names
             jp.effort = [3.0e5, 3.0e5]
             pub_pressures.publish(jp)
-            jj = JointState()
-            jj.header.stamp = stamp
-            jj.name = [topics.JOINT_NAME]
-            jj.position = [0.0]
-            jj.velocity = [0.0]
-            jj.effort = [0.0]
-            pub_joint.publish(jj)
 
         node.create_timer(1.0 / rate_hz, tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
     elif role == 'allocator':
