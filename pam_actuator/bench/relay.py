@@ -5,7 +5,7 @@ Four processes, like the suite, with the same topics, message types and QoS, and
 computation at all:
 
 * ``source`` (in place of hardware_interface): a steady timer at the control rate publishes
-  ``muscle_states``, ``muscle_pressures`` and ``joint_states`` (sensor_msgs/JointState,
+  ``joint_states``, ``muscle_states`` and ``muscle_pressures`` (sensor_msgs/JointState,
   stamped with the node clock at the tick) and subscribes the two pressure commands;
 * ``allocator``: each ``joint_states`` becomes a ``force_references`` with the same stamp;
 * ``controller`` (``--muscle a`` or ``b``): once the three parts of a stamp are in
