@@ -84,12 +84,14 @@ def test_stop_escalates_to_sigkill_and_leaves_no_group(tmp_path):
               'print("ready", flush=True)\n'
               'time.sleep(60)\n')
     stubborn = start_child('stubborn', [sys.executable, '-c', script], tmp_path)
-    polite = start_child('polite', [sys.executable, '-c', 'import time; time.sleep(60)'],
-                         tmp_path)
+    polite = start_child('polite', [sys.executable, '-c', 'import time\nprint("ready", '
+                                    'flush=True)\ntime.sleep(60)'], tmp_path)
     deadline = time.monotonic() + 30
-    while 'ready' not in stubborn.log_path.read_text() and time.monotonic() < deadline:
+    while time.monotonic() < deadline and not all(
+            'ready' in c.log_path.read_text() for c in (stubborn, polite)):
         time.sleep(0.05)
-    codes = stop_children([stubborn, polite], sigint_wait_s=0.5, sigterm_wait_s=0.5)
+    # a loaded machine may take a while to deliver SIGINT to Python: 3 s before SIGTERM
+    codes = stop_children([stubborn, polite], sigint_wait_s=3.0, sigterm_wait_s=0.5)
     assert codes['stubborn'] == -signal.SIGKILL
     assert stubborn.signals_sent == ['SIGINT', 'SIGTERM', 'SIGKILL']
     assert codes['polite'] == -signal.SIGINT          # Python's KeyboardInterrupt exit
