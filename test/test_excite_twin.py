@@ -195,3 +195,26 @@ def test_lockstep_without_start_suite_and_long_duration_are_refused(tmp_path, ca
     assert '--lockstep: needs --start-suite' in capsys.readouterr().err
     assert cli.main(['excite', '--profile', str(path), '--duration', '1']) == 2
     assert 'longer than the profile' in capsys.readouterr().err
+
+
+def test_a_fault_while_playing_stops_with_its_reason_and_the_valves_vented(tmp_path, ros_env):
+    """A sensor fault 1 s into the play: exit 1 naming it, the fault left latched, the
+    hardware interface stopped with the safe state written last."""
+    writes = tmp_path / 'writes.csv'
+    done = subprocess.run(
+        [PAM, 'excite', '--from-twin-profile', '--duration', '4', '--start-suite', '--lockstep',
+         '--set', f'controller.rate_hz={RATE_HZ}', '--set', 'faults.inject=nan:force_a@+1',
+         '--set', f'faults.twin_write_log={writes}', '--namespace', f'/excite_fault_{os.getpid()}',
+         '--log-dir', str(tmp_path / 'logs')],
+        capture_output=True, text=True, timeout=300, env=ros_env)
+    assert done.returncode == 1, done.stdout + done.stderr
+    assert 'hardware_interface exited with code 0' in done.stdout
+    assert re.search(r'went to fault \(fault: sensor fault nonfinite:force_a .*\) at \d',
+                     done.stderr), done.stderr
+    assert 'the fault stays latched' in done.stdout
+    w = _write_log(writes)
+    assert np.all(np.isfinite(w[:, 1:3])) and w[:, 1:3].min() >= 0.0
+    assert w[:, 1:3].max() <= PMAX_PA
+    np.testing.assert_array_equal(w[-1, 1:3], [0.0, 0.0])
+    log = (tmp_path / 'logs' / 'hardware_interface.log').read_text()
+    assert 'enabled -> fault' in log and 'enabled -> disabled' not in log

@@ -468,9 +468,18 @@ class _Session:
         announced = False
         while not ex.done:
             if not self._still_fine('while playing'):
+                if self.outcome.get('interrupted'):
+                    print(f'stopping (signal) at {ex.last_time_s:.4g} s of '
+                          f'{self.plan.duration_s:.4g} s', flush=True)
                 return
             if ex.started and ex.hardware_state != 'enabled':
-                reason = f' ({ex.hardware_message})' if ex.hardware_message else ''
+                # the reason comes with the next diagnostics (a few per second)
+                wait_until = time.monotonic() + 1.5
+                while (not ex.hardware_message.startswith(ex.hardware_state)
+                       and time.monotonic() < wait_until):
+                    self.spin()
+                reason = (f' ({ex.hardware_message})'
+                          if ex.hardware_message.startswith(ex.hardware_state) else '')
                 self.outcome['error'] = (f'the hardware interface went to '
                                          f'{ex.hardware_state}{reason} at {ex.last_time_s:.4g} s '
                                          f'of {self.plan.duration_s:g} s; the valves are in '
