@@ -1,0 +1,142 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""Walk hardware_interface through every transition of its state machine, in-process.
+
+``hardware_interface`` is an explicit state machine (disabled, enabled, fault) in place of a
+managed lifecycle node.  The node runs in a private rclpy Context with the twin driver in
+lockstep (nothing else is on its graph: the test ticks it, so no timer paces it); the
+test answers each sample with a constant pressure command stamped with the sample (what the
+force controllers do) and ticks the loop by hand.  Outside ``enabled`` every write must be the
+safe one (the vent ramp: never up, 0 Pa after ``safe_ramp_s``); every enable must start from
+the measured pressures and ramp, without a jump.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip('rclpy')
+
+from sensor_msgs.msg import FluidPressure  # noqa: E402
+
+from pam_actuator.nodes.params import NODE_SPEC  # noqa: E402
+
+COMMAND_PA = (3.5e5, 2.5e5)
+RAMP_TICKS = math.ceil(NODE_SPEC['safe_ramp_s'].default * 1000.0)
+
+
+@pytest.fixture
+def hardware():
+    import rclpy
+    from rclpy.context import Context
+
+    from pam_actuator.nodes.hardware_interface import HardwareInterface
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=0)
+    # lockstep: the stamps and ramps run on twin time, one period per tick of this test
+    node = HardwareInterface(context=ctx, cli_args=['--ros-args', '-r', '__ns:=/walk',
+                                                    '-p', 'lockstep:=true'])
+    yield node
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+
+
+def run(node, ticks: int, answer: bool = True) -> np.ndarray:
+    """``ticks`` control periods, answering each sample; the writes (P_a, P_b) and states."""
+    start = len(node.written)
+    for _ in range(ticks):
+        if answer and node._sample_ns is not None:
+            for i, p in enumerate(COMMAND_PA):
+                msg = FluidPressure()
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(node._sample_ns, 10 ** 9)
+                msg.fluid_pressure = p
+                node._on_command(msg, i)
+        node._tick()
+    return list(node.written)[start:]
+
+
+def pressures(rows) -> np.ndarray:
+    return np.array([[r[1], r[2]] for r in rows])
+
+
+def assert_safe(rows) -> None:
+    """Only the vent ramp: never up, and at 0 Pa once the ramp is over."""
+    assert all(r[3] != 'enabled' for r in rows)
+    p = pressures(rows)
+    assert np.all(np.diff(p, axis=0) <= 1e-9)
+    if len(p) > RAMP_TICKS + 1:
+        np.testing.assert_array_equal(p[RAMP_TICKS + 1:], 0.0)
+
+
+def assert_ramps_in_from_measured(node, rows, measured) -> None:
+    """The first enabled write is the measured pressures; then steps far below a jump."""
+    p = pressures(rows)
+    np.testing.assert_allclose(p[0], np.clip(measured, 0.0, None), atol=1e-6)
+    assert np.abs(np.diff(p, axis=0)).max() < 0.02 * max(COMMAND_PA)
+    np.testing.assert_allclose(p[-1], COMMAND_PA, rtol=1e-9)
+
+
+def enable(node) -> tuple[float, float]:
+    m = node._measurement
+    ok, why = node.enable()
+    assert ok, why
+    return m.pressure_a_pa, m.pressure_b_pa
+
+
+def test_every_transition_writes_only_the_safe_command_outside_enabled(hardware):
+    node = hardware
+    assert node.state == 'disabled'
+    assert_safe(run(node, 50))                                         # start: disabled
+    measured = enable(node)                                            # disabled -> enabled
+    rows = run(node, 400)
+    assert_ramps_in_from_measured(node, rows, measured)
+    ok, _ = node.disable()                                             # enabled -> disabled
+    assert ok and node.state == 'disabled'
+    assert_safe(run(node, 300))
+    measured = enable(node)                                            # disabled -> enabled
+    assert_ramps_in_from_measured(node, run(node, 400), measured)
+    node.emergency_stop('test')                                        # enabled -> fault
+    assert node.state == 'fault'
+    assert_safe(run(node, 300))
+    assert not node.enable()[0]                                        # fault: enable refused
+    assert_safe(run(node, 20))
+    assert node.reset()[0] and node.state == 'disabled'                # fault -> disabled
+    assert_safe(run(node, 20))
+    measured = enable(node)
+    run(node, 300)
+    assert node.state == 'enabled'
+    rows = run(node, 10, answer=False)                                 # enabled -> fault
+    assert node.state == 'fault' and 'command timeout' in node.fault_reason
+    # the last command is written again until the watchdog's limit, then only the safe one
+    late = [r for r in rows if r[3] == 'enabled']
+    assert 1 <= len(late) <= NODE_SPEC['command_timeout_periods'].default
+    assert all((r[1], r[2]) == COMMAND_PA for r in late)
+    assert_safe(rows[len(late):])
+    assert_safe(run(node, 300))
+    ok, _ = node.disable()                                             # fault -> disabled
+    assert ok and node.state == 'disabled'
+    measured = enable(node)
+    assert_ramps_in_from_measured(node, run(node, 400), measured)
+    node.driver.twin.inject('nan', 'force_b')                          # enabled -> fault
+    rows = run(node, 300)
+    assert node.state == 'fault' and 'nonfinite:force_b' in node.fault_reason
+    assert rows[0][3] == 'enabled'                                     # the tick that saw it
+    assert_safe(rows[1:])
+
+
+def test_shutdown_writes_the_safe_command_last(hardware):
+    node = hardware
+    run(node, 20)
+    enable(node)
+    run(node, 300)
+    before = len(node.written)
+    node.close()
+    rows = list(node.written)[before:]
+    assert all(r[3] == 'shutdown' for r in rows)
+    p = pressures(rows)
+    assert np.all(np.diff(p, axis=0) <= 1e-9) and len(p) == RAMP_TICKS + 1
+    np.testing.assert_array_equal(p[-1], 0.0)
+    np.testing.assert_array_equal(node.driver.twin.last_write_pa, 0.0)
