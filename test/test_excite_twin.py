@@ -218,3 +218,34 @@ def test_a_fault_while_playing_stops_with_its_reason_and_the_valves_vented(tmp_p
     np.testing.assert_array_equal(w[-1, 1:3], [0.0, 0.0])
     log = (tmp_path / 'logs' / 'hardware_interface.log').read_text()
     assert 'enabled -> fault' in log and 'enabled -> disabled' not in log
+
+
+def test_refuses_to_play_beside_another_pressure_command_publisher(tmp_path, ros_env,
+                                                                   monkeypatch):
+    """A force controller left running (here a stray publisher): nothing is enabled."""
+    rclpy = pytest.importorskip('rclpy')
+    from rclpy.context import Context
+    from sensor_msgs.msg import FluidPressure
+
+    from pam_actuator.nodes.common import qos_command
+
+    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE'):
+        monkeypatch.setenv(key, ros_env[key])
+    namespace = f'/excite_stray_{os.getpid()}'
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node('force_controller_a', namespace=namespace, context=context)
+        node.create_publisher(FluidPressure, 'muscle_a/pressure_command', qos_command())
+        done = subprocess.run(
+            [PAM, 'excite', '--from-twin-profile', '--duration', '2', '--start-suite',
+             '--lockstep', '--set', f'controller.rate_hz={RATE_HZ}', '--namespace', namespace,
+             '--log-dir', str(tmp_path / 'logs')],
+            capture_output=True, text=True, timeout=300, env=ros_env)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert done.returncode == 1, done.stdout + done.stderr
+    assert 'force_controller_a also publishes' in done.stderr, done.stderr
+    assert 'hardware_interface exited with code 0' in done.stdout
+    assert 'profile played to its end' not in done.stdout

@@ -47,6 +47,8 @@ TWIN_PROFILE_S = 60.0
 STARTUP_TIMEOUT_S = 60.0
 #: How long a twin's hardware interface may refuse ``enable``, s.
 ENABLE_TIMEOUT_S = 30.0
+#: How long the graph is watched for other pressure-command publishers before enabling, s.
+GRAPH_SETTLE_S = 1.0
 #: How long ``enable false`` may take to show as ``disabled`` at the end, s.
 DISABLE_TIMEOUT_S = 10.0
 
@@ -126,8 +128,11 @@ class _Plan:
         self.settings = Settings.from_files(self.params_files, self.overrides)
         self.pressure_max_pa = float(self.settings['limits.pressure_max_pa'])
         if args.from_twin_profile:
-            self.profile = twin_profile(self.settings, args.seed,
-                                        args.duration or TWIN_PROFILE_S)
+            duration = args.duration or TWIN_PROFILE_S
+            if not 1.0 <= duration <= 3600.0:
+                raise UsageError(f'--duration = {duration!r}: with --from-twin-profile must be '
+                                 'in [1, 3600] s (as identify --duration-s)')
+            self.profile = twin_profile(self.settings, args.seed, duration)
             self.duration_s = self.profile.duration_s
         else:
             self.profile = load_profile_csv(args.profile, self.pressure_max_pa)
@@ -315,7 +320,8 @@ class _Session:
         node, ns = self.node, self.plan.namespace
         present = {n for n, space in node.get_node_names_and_namespaces() if space == ns}
         if NODE_NAMES['hardware_interface'] not in present:
-            return f'the node {NODE_NAMES["hardware_interface"]} in {ns}'
+            return (f'the node {NODE_NAMES["hardware_interface"]} in {ns} (is it running '
+                    'there? --start-suite starts one on the twin)')
         if not self.enable.service_is_ready():
             return 'the enable service'
         for pub in self.exciter.pub:
@@ -357,10 +363,18 @@ class _Session:
                 return False
             self.spin()
             missing = self._missing()
-        problem = self._others()
-        if problem:
-            self.outcome['error'] = problem
-            return False
+        # discovery has no end: look for other publishers of the commands for a while more
+        settle_until = time.monotonic() + GRAPH_SETTLE_S
+        while True:
+            problem = self._others()
+            if problem:
+                self.outcome['error'] = problem
+                return False
+            if time.monotonic() >= settle_until:
+                break
+            if not self._still_fine('during start-up'):
+                return False
+            self.spin()
         if not self._read_hardware_parameters():
             return False
         print(f'connected in {time.monotonic() - start:.1f} s: driver '
@@ -466,12 +480,20 @@ class _Session:
         report_every_s = 10.0
         next_report = report_every_s
         announced = False
+        next_graph_check = time.monotonic() + 1.0
         while not ex.done:
             if not self._still_fine('while playing'):
                 if self.outcome.get('interrupted'):
                     print(f'stopping (signal) at {ex.last_time_s:.4g} s of '
                           f'{self.plan.duration_s:.4g} s', flush=True)
                 return
+            if time.monotonic() >= next_graph_check:
+                # a force controller started meanwhile would mix its commands with the profile
+                next_graph_check = time.monotonic() + 1.0
+                problem = self._others()
+                if problem:
+                    self.outcome['error'] = f'at {ex.last_time_s:.4g} s: {problem}'
+                    return
             if ex.started and ex.hardware_state != 'enabled':
                 # the reason comes with the next diagnostics (a few per second)
                 wait_until = time.monotonic() + 1.5
