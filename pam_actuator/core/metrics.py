@@ -14,6 +14,7 @@ import math
 from typing import Any, Sequence
 
 import numpy as np
+from scipy import signal
 
 __all__ = ['tracking', 'lag_ms', 'sine_response', 'bandwidth_analysis', 'scenario_metrics']
 
@@ -27,7 +28,8 @@ def lag_ms(reference: np.ndarray, measured: np.ndarray, dt_s: float,
         return None
     n = ref.size
     max_k = int(min(max_lag_s / dt_s, n // 2))
-    corr = np.correlate(mea, ref, mode='full')[n - 1 - max_k:n + max_k]
+    # FFT correlation: O(n log n); np.correlate is O(n^2) and cost as much as the run itself
+    corr = signal.correlate(mea, ref, mode='full', method='fft')[n - 1 - max_k:n + max_k]
     k = int(np.argmax(corr)) - max_k
     # parabolic refinement around the peak for sub-sample resolution
     frac = 0.0
