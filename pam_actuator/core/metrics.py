@@ -30,6 +30,14 @@ def lag_ms(reference: np.ndarray, measured: np.ndarray, dt_s: float,
     max_k = int(min(max_lag_s / dt_s, n // 2))
     # FFT correlation: O(n log n); np.correlate is O(n^2) and cost as much as the run itself
     corr = signal.correlate(mea, ref, mode='full', method='fft')[n - 1 - max_k:n + max_k]
+    # correlation coefficient of each overlap: the raw sum shrinks with |k| (biasing the peak
+    # toward 0) and its edges ripple; normalising by the overlap's energies removes both
+    k = np.arange(-max_k, max_k + 1)
+    cr = np.concatenate(([0.0], np.cumsum(ref * ref)))
+    cm = np.concatenate(([0.0], np.cumsum(mea * mea)))
+    e_ref = np.where(k >= 0, cr[n - np.maximum(k, 0)], cr[n] - cr[np.maximum(-k, 0)])
+    e_mea = np.where(k >= 0, cm[n] - cm[np.maximum(k, 0)], cm[n - np.maximum(-k, 0)])
+    corr = corr / np.sqrt(np.maximum(e_ref * e_mea, 1e-300))
     k = int(np.argmax(corr)) - max_k
     # parabolic refinement around the peak for sub-sample resolution
     frac = 0.0
