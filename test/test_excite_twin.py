@@ -1,13 +1,14 @@
 # Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
 """``pam-actuator excite``: the identification profile played through the hardware interface.
 
-The end-to-end test runs what the README's real-module recipe says, on the twin in lockstep,
+The end-to-end tests run what the README's real-module recipe says, on the twin in lockstep,
 as separate processes (a ROS domain of this test run, on this host only): ``identify
 --write-profile`` writes a training profile, ``excite --profile ... --start-suite --record``
 plays it through a ``hardware_interface`` process and records it, a second ``excite
---from-twin-profile`` records a test set (both at once, in two namespaces), and ``identify
-BAG --test BAG`` fits muscle a.  The twin's write log (``faults.twin_write_log``) is what
-reached the valves.
+--from-twin-profile`` records a test set, a third has a sensor fault injected (the three at
+once, in three namespaces), and ``identify BAG --test BAG`` fits muscle a.  The twin's write
+log (``faults.twin_write_log``) is what reached the valves.  The rest: profile files refused
+before anything starts, and no play beside another pressure-command publisher.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ PMAX_PA = Settings()['limits.pressure_max_pa']
 ENABLE_RAMP_S = 0.2
 
 
-@pytest.fixture
+@pytest.fixture(scope='module')
 def ros_env():
     """A ROS domain of this test run only, on this host only."""
     return dict(os.environ, ROS_DOMAIN_ID=str(10 + os.getpid() % 45),
@@ -50,66 +51,83 @@ def _write_log(path: Path) -> np.ndarray:
     return np.loadtxt(path, delimiter=',', ndmin=2)
 
 
-def test_excite_records_a_bag_that_identify_fits_within_3_percent(tmp_path, ros_env):
-    train_csv = tmp_path / 'train.csv'
+@pytest.fixture(scope='module')
+def played(tmp_path_factory, ros_env):
+    """Three excite runs at once, each with its own hardware_interface process (twin,
+    lockstep) in its own namespace: the training profile from ``identify --write-profile``
+    and a test profile from ``--from-twin-profile``, both recorded, and a run with a sensor
+    fault injected 1 s into the play.  Returns the folder and each run's (code, out, err)."""
+    folder = tmp_path_factory.mktemp('excite')
     rate = f'controller.rate_hz={RATE_HZ}'
-    done = subprocess.run([PAM, 'identify', '--write-profile', str(train_csv), '--seed', '1',
-                           '--duration-s', str(TRAIN_S), '--set', rate],
+    done = subprocess.run([PAM, 'identify', '--write-profile', str(folder / 'train.csv'),
+                           '--seed', '1', '--duration-s', str(TRAIN_S), '--set', rate],
                           capture_output=True, text=True, timeout=120, env=ros_env)
     assert done.returncode == 0, done.stderr
     runs = {
-        'train': ['--profile', str(train_csv)],
-        'test': ['--from-twin-profile', '--seed', '2', '--duration', str(TEST_S)],
+        'train': ['--profile', str(folder / 'train.csv'), '--record', str(folder / 'train_bag')],
+        'test': ['--from-twin-profile', '--seed', '2', '--duration', str(TEST_S), '--record',
+                 str(folder / 'test_bag')],
+        'fault': ['--from-twin-profile', '--duration', '3', '--set',
+                  'faults.inject=nan:force_a@+1'],
     }
     procs = {}
-    for name, source in runs.items():
-        argv = [PAM, 'excite', *source, '--start-suite', '--lockstep', '--set', rate,
-                '--set', f'faults.twin_write_log={tmp_path / f"{name}_writes.csv"}',
-                '--namespace', f'/excite_{name}_{os.getpid()}', '--record',
-                str(tmp_path / f'{name}_bag'), '--log-dir', str(tmp_path / f'{name}_logs')]
+    for name, extra in runs.items():
+        argv = [PAM, 'excite', *extra, '--start-suite', '--lockstep', '--set', rate,
+                '--set', f'faults.twin_write_log={folder / f"{name}_writes.csv"}',
+                '--namespace', f'/excite_{name}_{os.getpid()}',
+                '--log-dir', str(folder / f'{name}_logs')]
         procs[name] = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                        text=True, env=ros_env)
-    outputs = {}
+    results = {}
     try:
         for name, proc in procs.items():
-            outputs[name] = proc.communicate(timeout=600)
+            out, err = proc.communicate(timeout=600)
+            print(out, err)
+            results[name] = (proc.returncode, out, err)
     finally:
         for proc in procs.values():
             if proc.poll() is None:
                 proc.kill()
-    for name, proc in procs.items():
-        out, err = outputs[name]
-        print(out, err)
-        assert proc.returncode == 0, out + err
-        assert 'hardware_interface exited with code 0' in out, out
-        assert 'recorder exited with code 0' in out, out
+    return folder, results
 
-    profiles = {'train': load_profile_csv(train_csv, PMAX_PA),
+
+def _assert_writes_safe(path: Path) -> np.ndarray:
+    """Everything the hardware interface wrote to the valves: finite, within [0, P_max], the
+    safe state (vent) last."""
+    w = _write_log(path)
+    assert np.all(np.isfinite(w[:, 1:3]))
+    assert w[:, 1:3].min() >= 0.0 and w[:, 1:3].max() <= PMAX_PA
+    np.testing.assert_array_equal(w[-1, 1:3], [0.0, 0.0])
+    return w
+
+
+def test_excite_records_a_bag_that_identify_fits_within_3_percent(played, ros_env):
+    folder, results = played
+    profiles = {'train': load_profile_csv(folder / 'train.csv', PMAX_PA),
                 'test': twin_profile(Settings().replace({'controller.rate_hz': RATE_HZ}), 2,
                                      TEST_S)}
     for name, profile in profiles.items():
-        # everything the hardware interface wrote to the valves: finite, within [0, P_max],
-        # the safe state (vent) last
-        w = _write_log(tmp_path / f'{name}_writes.csv')
-        assert np.all(np.isfinite(w[:, 1:3]))
-        assert w[:, 1:3].min() >= 0.0 and w[:, 1:3].max() <= PMAX_PA
-        np.testing.assert_array_equal(w[-1, 1:3], [0.0, 0.0])
+        code, out, err = results[name]
+        assert code == 0, out + err
+        assert 'hardware_interface exited with code 0' in out, out
+        assert 'recorder exited with code 0' in out, out
+        w = _assert_writes_safe(folder / f'{name}_writes.csv')
         # after the enable ramp, every sample of the profile reached the valves as designed:
         # the write at sample stamp t is the profile at t - t0
-        t0_ns = int(re.search(r'profile time 0 = sample stamp (\d+) ns', outputs[name][0])[1])
+        t0_ns = int(re.search(r'profile time 0 = sample stamp (\d+) ns', out)[1])
         t_s = (np.round(w[:, 0] * 1e9).astype(np.int64) - t0_ns) * 1e-9
         sel = (t_s >= ENABLE_RAMP_S + 0.01) & (t_s <= profile.duration_s)
         expected = np.array([profile.at(t) for t in t_s[sel]])
         assert sel.sum() >= (profile.duration_s - ENABLE_RAMP_S - 0.02) * RATE_HZ
         np.testing.assert_allclose(w[sel, 1:3], expected, rtol=0, atol=1e-3)
         # the exciter enabled it and disabled it at the end, before the process was stopped
-        log = (tmp_path / f'{name}_logs' / 'hardware_interface.log').read_text()
+        log = (folder / f'{name}_logs' / 'hardware_interface.log').read_text()
         assert log.index('disabled -> enabled') < log.index('enabled -> disabled'), log
         assert 'fault' not in log.split('enabled -> disabled')[0].split('disabled -> enabled')[1]
 
-    report, params = tmp_path / 'a.json', tmp_path / 'a.yaml'
-    done = subprocess.run([PAM, 'identify', str(tmp_path / 'train_bag'), '--test',
-                           str(tmp_path / 'test_bag'), '--muscle', 'a', '-o', str(params),
+    report, params = folder / 'a.json', folder / 'a.yaml'
+    done = subprocess.run([PAM, 'identify', str(folder / 'train_bag'), '--test',
+                           str(folder / 'test_bag'), '--muscle', 'a', '-o', str(params),
                            '--json', str(report), '--quiet'],
                           capture_output=True, text=True, timeout=300, env=ros_env)
     assert done.returncode == 0, done.stdout + done.stderr
@@ -121,6 +139,20 @@ def test_excite_records_a_bag_that_identify_fits_within_3_percent(tmp_path, ros_
     fitted = MuscleParams.from_mapping(Settings.from_files([params]).section('model.a'))
     assert all(math.isfinite(v) for v in fitted.as_dict().values())
     assert fitted != MuscleParams.from_mapping(Settings().section('model.a'))
+
+
+def test_a_fault_while_playing_stops_with_its_reason_and_the_valves_vented(played):
+    """A sensor fault 1 s into the play: exit 1 naming it, the fault left latched, the
+    hardware interface stopped with the safe state written last."""
+    folder, results = played
+    code, out, err = results['fault']
+    assert code == 1, out + err
+    assert 'hardware_interface exited with code 0' in out
+    assert re.search(r'went to fault \(fault: sensor fault nonfinite:force_a .*\) at \d', err), err
+    assert 'the fault stays latched' in out
+    _assert_writes_safe(folder / 'fault_writes.csv')
+    log = (folder / 'fault_logs' / 'hardware_interface.log').read_text()
+    assert 'enabled -> fault' in log and 'enabled -> disabled' not in log
 
 
 def test_from_twin_profile_is_the_profile_identify_writes(tmp_path):
@@ -195,29 +227,6 @@ def test_lockstep_without_start_suite_and_long_duration_are_refused(tmp_path, ca
     assert '--lockstep: needs --start-suite' in capsys.readouterr().err
     assert cli.main(['excite', '--profile', str(path), '--duration', '1']) == 2
     assert 'longer than the profile' in capsys.readouterr().err
-
-
-def test_a_fault_while_playing_stops_with_its_reason_and_the_valves_vented(tmp_path, ros_env):
-    """A sensor fault 1 s into the play: exit 1 naming it, the fault left latched, the
-    hardware interface stopped with the safe state written last."""
-    writes = tmp_path / 'writes.csv'
-    done = subprocess.run(
-        [PAM, 'excite', '--from-twin-profile', '--duration', '4', '--start-suite', '--lockstep',
-         '--set', f'controller.rate_hz={RATE_HZ}', '--set', 'faults.inject=nan:force_a@+1',
-         '--set', f'faults.twin_write_log={writes}', '--namespace', f'/excite_fault_{os.getpid()}',
-         '--log-dir', str(tmp_path / 'logs')],
-        capture_output=True, text=True, timeout=300, env=ros_env)
-    assert done.returncode == 1, done.stdout + done.stderr
-    assert 'hardware_interface exited with code 0' in done.stdout
-    assert re.search(r'went to fault \(fault: sensor fault nonfinite:force_a .*\) at \d',
-                     done.stderr), done.stderr
-    assert 'the fault stays latched' in done.stdout
-    w = _write_log(writes)
-    assert np.all(np.isfinite(w[:, 1:3])) and w[:, 1:3].min() >= 0.0
-    assert w[:, 1:3].max() <= PMAX_PA
-    np.testing.assert_array_equal(w[-1, 1:3], [0.0, 0.0])
-    log = (tmp_path / 'logs' / 'hardware_interface.log').read_text()
-    assert 'enabled -> fault' in log and 'enabled -> disabled' not in log
 
 
 def test_refuses_to_play_beside_another_pressure_command_publisher(tmp_path, ros_env,
