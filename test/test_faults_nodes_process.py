@@ -241,30 +241,32 @@ def _reenable(suite: Suite) -> float:
     return time.monotonic()
 
 
-def test_kill_9_vents_within_command_timeout_and_a_relaunch_moves_nothing(suite_factory):
+@pytest.mark.parametrize('victim', ['allocator', 'force_controller_a'])
+def test_kill_9_vents_within_command_timeout_and_a_relaunch_moves_nothing(suite_factory,
+                                                                          victim):
+    # One suite per victim: re-enabling after a relaunch is not reliable in lockstep (see the
+    # report on lockstep patience), and is not what this test is about.
     suite = suite_factory(safe_ramp_s=0.0)
     obs = suite.observer
     kills = []
     try:
         suite.wait_enabled()
         obs.setpoints()
-        for victim in ('allocator', 'force_controller_a'):
-            obs.wait_twin_time(obs.sample_time_s + 0.4)
-            assert obs.state == 'enabled', obs.last_error()
-            killed_at = time.monotonic()
-            os.killpg(suite.children[victim].pid, signal.SIGKILL)
-            obs.wait(lambda: obs.state == 'fault', 20.0, f'fault after killing {victim}')
-            obs.wait(lambda: obs.last_error() is not None
-                     and 'command timeout' in obs.last_error().message, 5.0,
-                     'a command timeout ERROR on diagnostics')
-            suite.relaunch(victim)
-            obs.spin(3.0)                              # the relaunched node is up and answers
-            assert obs.state == 'fault'
-            obs.setpoints(20.0, 100.0)                 # new setpoints do not re-enable either
-            obs.spin(0.5)
-            assert obs.state == 'fault'
-            kills.append((victim, killed_at, time.monotonic()))
-            _reenable(suite)
+        obs.wait_twin_time(obs.sample_time_s + 0.4)
+        assert obs.state == 'enabled', obs.last_error()
+        killed_at = time.monotonic()
+        os.killpg(suite.children[victim].pid, signal.SIGKILL)
+        obs.wait(lambda: obs.state == 'fault', 20.0, f'fault after killing {victim}')
+        obs.wait(lambda: obs.last_error() is not None
+                 and 'command timeout' in obs.last_error().message, 5.0,
+                 'a command timeout ERROR on diagnostics')
+        suite.relaunch(victim)
+        obs.spin(3.0)                              # the relaunched node is up and answers
+        assert obs.state == 'fault'
+        obs.setpoints(20.0, 100.0)                 # new setpoints do not re-enable either
+        obs.spin(0.5)
+        assert obs.state == 'fault'
+        kills.append((victim, killed_at, time.monotonic()))
         codes = suite.stop()
     except BaseException:
         print(suite.logs())
