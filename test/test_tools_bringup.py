@@ -13,8 +13,10 @@ import time
 from pathlib import Path
 
 import pytest
+import yaml
 
 from pam_actuator.cli import main as cli_main
+from pam_actuator.commands.bringup import default_params_files
 from pam_actuator.tools.suite import ros_args, start_child, stop_children
 
 PAM = str(Path(sys.executable).parent / 'pam-actuator')
@@ -60,10 +62,34 @@ def test_ros_args_of_a_node():
     argv = ros_args('/knee', 'force_controller_a', ['/p/a.yaml', '/p/b.yaml'],
                     {'muscle': 'a', 'lockstep': True, 'controller.kp': 0.5},
                     {'force_references': 'lockstep/x'})
-    assert argv == ['--ros-args', '-r', '__ns:=/knee', '-r', '__node:=force_controller_a',
-                    '-r', 'force_references:=lockstep/x', '--params-file', '/p/a.yaml',
-                    '--params-file', '/p/b.yaml', '-p', 'muscle:=a', '-p', 'lockstep:=true',
-                    '-p', 'controller.kp:=0.5']
+    assert argv[:10] == ['--ros-args', '-r', '__ns:=/knee', '-r', '__node:=force_controller_a',
+                         '-r', 'force_references:=lockstep/x', '--params-file', '/p/a.yaml',
+                         '--params-file']
+    assert argv[10] == '/p/b.yaml' and argv[11] == '--params-file' and len(argv) == 13
+    overrides = yaml.safe_load(Path(argv[12]).read_text())
+    assert overrides == {'/**': {'ros__parameters': {
+        'muscle': 'a', 'lockstep': True, 'controller': {'kp': 0.5}}}}
+
+
+def test_overrides_win_over_every_params_file():
+    # rcl keeps a dotted -p apart from the files' nested names, so after two files a
+    # "-p controller.rate_hz:=250.0" lost to nodes.yaml's 500 Hz; the overrides file must win
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    argv = ros_args('/', 'hardware_interface', [str(p) for p in default_params_files()],
+                    {'controller.rate_hz': 250.0, 'controller.type': 'pid'})
+    context = Context()
+    rclpy.init(context=context, args=['hardware_interface'] + argv)
+    try:
+        node = Node('hardware_interface', context=context)
+        values = {n: node._parameter_overrides[n].value
+                  for n in ('controller.rate_hz', 'controller.type')}
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    assert values == {'controller.rate_hz': 250.0, 'controller.type': 'pid'}
 
 
 def _alive(pid: int) -> bool:

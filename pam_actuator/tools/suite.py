@@ -53,28 +53,47 @@ def find_executable(name: str) -> str:
                      'install the package (pip install -e .) or source its colcon install')
 
 
-def _format_value(value: Any) -> str:
-    """A parameter value as ``-p name:=value`` wants it (YAML)."""
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
-
-
 def ros_args(namespace: str, node_name: str, params_files: Sequence[str | Path],
              parameters: Mapping[str, Any],
              remaps: Mapping[str, str] | None = None) -> list[str]:
-    """``--ros-args`` of one node: namespace, node name, topic remaps, params files, then
-    ``-p`` overrides."""
+    """``--ros-args`` of one node: namespace, node name, topic remaps, params files, then the
+    overrides ``parameters`` as one more params file, last.
+
+    Not ``-p``: rcl merges a dotted ``-p controller.rate_hz:=250.0`` apart from the nested
+    ``controller: {rate_hz: ...}`` of the params files, and with two or more files the
+    nested value won (the rate stayed at nodes.yaml's 500 Hz).  Params files are applied in
+    order, later wins, when they nest alike: so the overrides go last, in a nested file.
+    """
     argv = ['--ros-args', '-r', f'__ns:={namespace}', '-r', f'__node:={node_name}']
     for source, target in (remaps or {}).items():
         argv += ['-r', f'{source}:={target}']
     for path in params_files:
         argv += ['--params-file', str(path)]
-    for name, value in parameters.items():
-        argv += ['-p', f'{name}:={_format_value(value)}']
+    if parameters:
+        argv += ['--params-file', str(overrides_file(parameters))]
     return argv
+
+
+def overrides_file(parameters: Mapping[str, Any]) -> Path:
+    """Write ``parameters`` (dotted names) as a nested ``/**`` params file; removed at exit."""
+    import atexit
+    import os
+    import tempfile
+
+    import yaml
+
+    tree: dict[str, Any] = {}
+    for name, value in parameters.items():
+        node = tree
+        *parents, leaf = name.split('.')
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = float(value) if isinstance(value, float) else value
+    fd, path = tempfile.mkstemp(prefix='pam_actuator_overrides_', suffix='.yaml')
+    with os.fdopen(fd, 'w') as f:
+        yaml.safe_dump({'/**': {'ros__parameters': tree}}, f, sort_keys=True)
+    atexit.register(lambda: Path(path).unlink(missing_ok=True))
+    return Path(path)
 
 
 @dataclass
