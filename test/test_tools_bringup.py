@@ -156,3 +156,16 @@ def test_children_die_with_a_killed_bringup(tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_set_takes_node_parameters_for_the_nodes_only():
+    from pam_actuator.cli import build_parser
+    from pam_actuator.commands.bringup import _Plan
+
+    args = build_parser().parse_args(['bringup', '--set', 'command_timeout_periods=7',
+                                      '--set', 'controller.kp=2.0', '--set', 'safe_state=hold'])
+    plan = _Plan(args)
+    assert plan.overrides['command_timeout_periods'] == 7
+    assert plan.overrides['safe_state'] == 'hold'
+    assert plan.overrides['controller.kp'] == 2.0
+    assert plan.settings['controller.kp'] == 2.0

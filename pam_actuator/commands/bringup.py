@@ -119,7 +119,7 @@ class _Plan:
 
     def __init__(self, args: argparse.Namespace) -> None:
         from ..cli import UsageError
-        from ..core.params import parse_override
+        from ..core.params import SPEC, parse_override
         from ..tools.rosutil import normalize_namespace
         from ..tools.suite import find_executable
         from .record import check_duration, check_new_bag_dir
@@ -138,8 +138,17 @@ class _Plan:
         # the parameters every node gets on top of the files: scenario, --controller, --set
         self.overrides = dict(scenario_overrides)
         self.overrides.update(extra)
-        self.overrides.update(dict(parse_override(text) for text in args.set))
-        self.settings = settings_from_args(args, dict(scenario_overrides, **extra))
+        # --set takes the nodes' own parameters too (command_timeout_periods, safe_state, ...);
+        # those go to the nodes only, the core's also into the settings checked here
+        from ..nodes.params import NODE_SPEC
+
+        both = {**SPEC, **NODE_SPEC}
+        for text in args.set:
+            key, value = parse_override(text, both)
+            self.overrides[key] = value
+        core_sets = [t for t in args.set if t.split('=', 1)[0].strip() in SPEC]
+        self.settings = settings_from_args(argparse.Namespace(params=args.params, set=core_sets),
+                                           dict(scenario_overrides, **extra))
         if self.scenario is not None:
             check_profile(self.scenario, self.settings)
         check_duration(args.duration)

@@ -401,9 +401,9 @@ def check_cross(values: Mapping[str, Any]) -> None:
                              f'{values["twin.valve_pressure_max_pa"]!r}')
 
 
-def _suggest(key: str) -> str:
+def _suggest(key: str, spec: Mapping[str, ParamSpec] | None = None) -> str:
     import difflib
-    close = difflib.get_close_matches(key, SPEC.keys(), n=1)
+    close = difflib.get_close_matches(key, (SPEC if spec is None else spec).keys(), n=1)
     return f' (did you mean {close[0]!r}?)' if close else ''
 
 
@@ -465,26 +465,32 @@ NODE_ONLY = frozenset({'use_sim_time', 'muscle', 'driver', 'qos_depth', 'publish
                        # pam_actuator.nodes.params.NODE_SPEC (hardware_interface, allocator,
                        # force_controller): safety, lockstep and watchdog settings
                        'driver_config', 'lockstep', 'lockstep_patience_s', 'auto_enable',
-                       'safe_state', 'safe_ramp_s', 'safe_cocontract_pa', 'enable_ramp_s',
+                       'autostart', 'safe_state', 'safe_ramp_s', 'safe_cocontract_pa',
+                       'enable_ramp_s',
                        'command_timeout_periods', 'sample_timeout_periods',
                        'setpoint_timeout_s', 'torque_slew_nm_per_s',
                        'stiffness_slew_nm_per_rad_s', 'diagnostics_rate_hz'})
 
 
-def parse_override(text: str) -> tuple[str, Any]:
-    """Parse one ``KEY=VALUE`` (``--set``) into a validated pair."""
+def parse_override(text: str, spec: Mapping[str, ParamSpec] | None = None) -> tuple[str, Any]:
+    """Parse one ``KEY=VALUE`` (``--set``) into a validated pair.
+
+    ``spec`` defaults to :data:`SPEC`; tools that start nodes pass the nodes' own spec on
+    top of it.
+    """
     import yaml
 
+    spec = SPEC if spec is None else spec
     if '=' not in text:
         raise ParameterError(f'--set {text!r}: expected KEY=VALUE')
     key, raw = text.split('=', 1)
     key = key.strip()
-    if key not in SPEC:
-        raise ParameterError(f'--set: unknown parameter {key!r}' + _suggest(key))
+    if key not in spec:
+        raise ParameterError(f'--set: unknown parameter {key!r}' + _suggest(key, spec))
     try:
         value = yaml.safe_load(raw)
     except yaml.YAMLError:
         value = raw
-    if SPEC[key].kind is str:
+    if spec[key].kind is str:
         value = raw.strip()
-    return key, SPEC[key].validate(value)
+    return key, spec[key].validate(value)
