@@ -11,6 +11,7 @@
     lockstep: false
     lockstep_patience_s: 1.0
     auto_enable: false
+    autostart: true
     safe_state: 'vent'
     safe_ramp_s: 0.2
     safe_cocontract_pa: 100000.0

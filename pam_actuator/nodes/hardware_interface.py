@@ -16,14 +16,29 @@ stamp; the next tick writes the newest answers.
   ticks are paced at no more than the real-time rate, still behind the answers, so that the
   answers are fresh when ``enable`` is asked.
 
-State machine (explicit, in place of a lifecycle node; published on ``hardware_state``):
+A managed (lifecycle) node: ``~/change_state`` and ``~/get_state`` answer, so that
+``ros2 lifecycle set /hardware_interface configure`` works.
+
+* unconfigured: no driver, no loop.  *configure* validates the parameters and opens the
+  driver (FAILURE, back to unconfigured, on a refused value); the loop starts ticking.
+* inactive: the loop reads and publishes the sensors, and writes only the safe command.
+* *activate* arms: ACTIVE is the one state in which ``enable`` (or ``auto_enable``, twin
+  only) may start the motion; activation alone moves nothing.
+* *deactivate* disarms: the safe state at the next tick (a latched fault stays latched).
+* *cleanup*, *shutdown* and error processing write the safe ramp through the driver at once,
+  the final safe command last, and close the driver.
+* ``autostart`` (default true): configure at start, and with a simulated driver activate too;
+  real I/O waits for an explicit activate.
+
+Inside ACTIVE an explicit state machine (published on ``hardware_state``):
 ``disabled`` (the start: valves in the safe state) -> ``enabled`` by the ``enable`` service
-(refused unless both force controllers answer) or ``auto_enable`` (twin only) -> ``fault`` on
-``emergency_stop`` (Trigger service or Bool topic), a command timeout, a non-finite reading
-or command, or a driver error.  ``fault`` latches until ``reset`` or ``enable false``.  Outside
-``enabled`` the command is the safe state (``safe_state``: vent, hold or cocontract), entered
-at the next tick, i.e. within one control period, and written through the driver on
-shutdown too (SIGINT/SIGTERM end with the safe command written last, exit code 0).
+(refused unless active and both force controllers answer) or ``auto_enable`` (twin only) ->
+``fault`` on ``emergency_stop`` (Trigger service or Bool topic), a command timeout, a
+non-finite reading or command, or a driver error.  ``fault`` latches until ``reset`` or
+``enable false``, in every lifecycle state.  Outside ``enabled`` the command is the safe state
+(``safe_state``: vent, hold or cocontract), entered at the next tick, i.e. within one control
+period, and written through the driver on shutdown too (SIGINT/SIGTERM end with the safe
+command written last, exit code 0).
 """
 
 from __future__ import annotations
@@ -35,7 +50,7 @@ from collections import OrderedDict, deque
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from ..core.faults import FaultDetector
 from ..core.filters import Differentiator
@@ -56,8 +71,8 @@ _PREFIXES = ('geometry.', 'limits.', 'twin.', 'faults.', 'model.')
 PARAMETERS = ([n for n in SPEC if n.startswith(_PREFIXES)]
               + ['controller.rate_hz', 'controller.rate_filter_s',
                  'controller.valve_time_constant_s', 'driver', 'driver_config',
-                 'lockstep', 'lockstep_patience_s', 'auto_enable', 'safe_state', 'safe_ramp_s',
-                 'safe_cocontract_pa', 'enable_ramp_s', 'command_timeout_periods',
+                 'lockstep', 'lockstep_patience_s', 'auto_enable', 'autostart', 'safe_state',
+                 'safe_ramp_s', 'safe_cocontract_pa', 'enable_ramp_s', 'command_timeout_periods',
                  'diagnostics_rate_hz'])
 # the sensor-fault detector (faults.*, with the controllers' model.* and valve epsilon) is
 # built once
@@ -65,7 +80,7 @@ _READ_ONLY = ([n for n in SPEC if n.startswith(('twin.', 'faults.'))]
               + ['controller.rate_filter_s', 'controller.valve_time_constant_s'])
 
 
-class HardwareInterface(Node):
+class HardwareInterface(LifecycleNode):
     """The hardware interface node (see the module docs).
 
     Parameters
@@ -85,21 +100,7 @@ class HardwareInterface(Node):
         super().__init__(node_name, **node_kwargs)
         self.params = NodeParameters(self, PARAMETERS, apply=self._apply, read_only=_READ_ONLY)
         p = self.params
-        settings = p.settings
-        self.dt_s = 1.0 / p['controller.rate_hz']
-        self._dt_ns = int(round(self.dt_s * 1e9))
         self.lockstep = bool(p['lockstep'] or self.get_parameter('use_sim_time').value)
-        self.driver = load_driver(p['driver'], settings, p['driver_config'])
-        simulated = bool(getattr(self.driver, 'simulated', False))
-        if self.lockstep and not simulated:
-            raise ParameterError(f'lockstep = true: needs a simulated driver (driver = '
-                                 f'{p["driver"]!r} is real I/O)')
-        if p['auto_enable'] and not simulated:
-            raise ParameterError(f'auto_enable = true: allowed with a simulated driver only '
-                                 f'(driver = {p["driver"]!r}); enable real I/O explicitly')
-        self.geometry = Geometry.from_settings(settings)
-        self.velocity = Differentiator(p['controller.rate_filter_s'], self.dt_s)
-        self.detector = FaultDetector.from_settings(settings)
 
         from rosgraph_msgs.msg import Clock as ClockMsg
         from sensor_msgs.msg import FluidPressure, JointState
@@ -109,15 +110,14 @@ class HardwareInterface(Node):
 
         self._JointState, self._Float64, self._String = JointState, Float64, String
         self._ClockMsg, self._DiagnosticArray = ClockMsg, DiagnosticArray
+        # Plain publishers, not lifecycle ones: inactive, the node still reads the sensors and
+        # publishes them (as a ros2_control hardware component does), so that the force
+        # controllers answer and ``enable`` can check them as soon as the node is active.
         self.pub_joint = self.create_publisher(JointState, topics.JOINT_STATES, qos_sample())
         self.pub_muscles = self.create_publisher(JointState, topics.MUSCLE_STATES, qos_sample())
         self.pub_pressures = self.create_publisher(JointState, topics.MUSCLE_PRESSURES,
                                                    qos_sample())
-        self._has_truth = simulated and hasattr(self.driver, 'truth')
-        if self._has_truth:
-            self.pub_truth = self.create_publisher(JointState, topics.TWIN_TRUTH, qos_sample())
-            self.pub_k_true = self.create_publisher(Float64, topics.TWIN_STIFFNESS_TRUE,
-                                                    qos_sample())
+        self.pub_truth = self.pub_k_true = None
         self.pub_clock = (self.create_publisher(ClockMsg, '/clock', qos_sample())
                           if self.lockstep else None)
         self.pub_state = self.create_publisher(String, topics.HARDWARE_STATE, qos_latched())
@@ -132,9 +132,28 @@ class HardwareInterface(Node):
         self.create_service(Trigger, 'emergency_stop', self._srv_estop)
         self.create_service(Trigger, 'reset', self._srv_reset)
 
+        #: The driver; opened by configure, closed (and kept for inspection) by cleanup.
+        self.driver = None
+        self.driver_open = False
         self.state = DISABLED
         self.fault_reason = ''
-        self._auto_pending = bool(p['auto_enable'])
+        #: ACTIVE (armed): ``enable`` (or ``auto_enable``) may start the motion.
+        self.armed = False
+        self._configure_error = ''
+        self._timers: list = []
+        #: Every driver write: (sample stamp ns, P_a Pa, P_b Pa, state); tests and diagnostics.
+        self.written: deque = deque(maxlen=200_000)
+        self.faults = {'command_a': 0, 'command_b': 0, 'sensor': 0, 'emergency_stop': 0,
+                       'driver': 0, 'callback': 0}
+        self._throttle = Throttle(1.0)
+        self._reset_loop()
+        self._publish_state()
+        if p['autostart']:
+            self._autostart()
+
+    def _reset_loop(self) -> None:
+        """The loop's state of one configured period (from configure to cleanup)."""
+        self._auto_pending = False
         #: Newest valid command per muscle: (stamp ns, pressure Pa, index of its sample).
         self._cmd: list[tuple[int, float, int] | None] = [None, None]
         # Sample stamps -> their index: a command's age is counted in samples, so that a late
@@ -146,34 +165,144 @@ class HardwareInterface(Node):
         self._theta_rate = 0.0
         self._last_written = (0.0, 0.0)
         self._safe_entry_ns = 0
-        self._safe_mode = p['safe_state']
+        self._safe_mode = self.params['safe_state']
         self._safe_from = (0.0, 0.0)
         self._enable_ns = 0
         self._enable_from = (0.0, 0.0)
-        self._closed = False
         self._waiting_since = time.monotonic()
         self._patience_out = False
         self._patience_index = 0
         self._started = False
-        self._start_wall = time.monotonic()
-        #: Every driver write: (sample stamp ns, P_a Pa, P_b Pa, state); tests and diagnostics.
-        self.written: deque = deque(maxlen=200_000)
-        self.faults = {'command_a': 0, 'command_b': 0, 'sensor': 0, 'emergency_stop': 0,
-                       'driver': 0, 'callback': 0}
-        self._throttle = Throttle(1.0)
+        self._configured_wall = time.monotonic()
         self._ticks = 0
         self._last_tick_wall = None
         self._overruns = 0
         self._max_period_s = 0.0
         self._compute_s = 0.0
+
+    def _autostart(self) -> None:
+        """``autostart``: configure; with a simulated driver activate too (real I/O waits).
+
+        Raises
+        ------
+        ParameterError
+            Configure failed (the reason names the key and its allowed values).
+        """
+        self.trigger_configure()
+        if not self.driver_open:
+            raise ParameterError(self._configure_error or 'configure failed')
+        if getattr(self.driver, 'simulated', False):
+            self.trigger_activate()
+
+    # -- lifecycle ------------------------------------------------------------------------
+    def lifecycle_state(self) -> str:
+        """The lifecycle state's label: unconfigured, inactive, active, finalized, ..."""
+        return self._state_machine.current_state[1]
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Validate the parameters and open the driver; the loop ticks with the safe command."""
+        p = self.params
+        try:
+            settings = p.settings
+            driver = load_driver(p['driver'], settings, p['driver_config'])
+        except ParameterError as e:
+            self._configure_error = str(e)
+            self.get_logger().error(f'configure refused: {e}')
+            return TransitionCallbackReturn.FAILURE
+        simulated = bool(getattr(driver, 'simulated', False))
+        refused = ''
+        if self.lockstep and not simulated:
+            refused = (f'lockstep = true: needs a simulated driver (driver = {p["driver"]!r} is '
+                       'real I/O)')
+        elif p['auto_enable'] and not simulated:
+            refused = (f'auto_enable = true: allowed with a simulated driver only (driver = '
+                       f'{p["driver"]!r}); enable real I/O explicitly')
+        if refused:
+            self._configure_error = refused
+            self.get_logger().error(f'configure refused: {refused}')
+            try:
+                driver.safe_write(0.0, 0.0)
+                driver.close()
+            except Exception as e:
+                self.get_logger().error(f'driver close failed: {e}')
+            return TransitionCallbackReturn.FAILURE
+        self.driver, self.driver_open = driver, True
+        self.dt_s = 1.0 / p['controller.rate_hz']
+        self._dt_ns = int(round(self.dt_s * 1e9))
+        self.geometry = Geometry.from_settings(settings)
+        self.velocity = Differentiator(p['controller.rate_filter_s'], self.dt_s)
+        self.detector = FaultDetector.from_settings(settings)
+        self._has_truth = simulated and hasattr(driver, 'truth')
+        if self._has_truth and self.pub_truth is None:
+            self.pub_truth = self.create_publisher(self._JointState, topics.TWIN_TRUTH,
+                                                   qos_sample())
+            self.pub_k_true = self.create_publisher(self._Float64, topics.TWIN_STIFFNESS_TRUE,
+                                                    qos_sample())
+        self._reset_loop()
+        if self.state == ENABLED:                   # cannot be; never carry motion over
+            self.state = DISABLED
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(self.dt_s, self._on_timer, clock=steady)
-        self.create_timer(1.0 / p['diagnostics_rate_hz'], self._publish_diagnostics,
-                          clock=steady)
+        self._timers = [self.create_timer(self.dt_s, self._on_timer, clock=steady),
+                        self.create_timer(1.0 / p['diagnostics_rate_hz'],
+                                          self._publish_diagnostics, clock=steady)]
         self._publish_state()
         self.get_logger().info(
-            f'driver {p["driver"]}, {"lockstep" if self.lockstep else "real time"} at '
-            f'{p["controller.rate_hz"]:g} Hz, starts {DISABLED}; limits: {self._limits_text()}')
+            f'configured: driver {p["driver"]}, {"lockstep" if self.lockstep else "real time"} '
+            f'at {p["controller.rate_hz"]:g} Hz, {self.state}; limits: {self._limits_text()}')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Arm: ``enable`` (or ``auto_enable``, twin only) may now start the motion."""
+        if not self.driver_open:
+            return TransitionCallbackReturn.FAILURE
+        self.armed = True
+        self._auto_pending = bool(self.params['auto_enable']) and self.state != FAULT
+        self.get_logger().info('active: armed; ' + (
+            'enables once both force controllers answer' if self._auto_pending
+            else f'{self.state}, waiting for enable'))
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Disarm: the safe state at the next tick (a latched fault stays latched)."""
+        self._disarm()
+        self.get_logger().info(f'inactive: {self.state}, safe state {self._safe_mode}')
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Ramp into the safe state through the driver, close it and stop the loop."""
+        self._disarm()
+        self._release('cleanup')
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """As cleanup: the safe state written last, the driver closed."""
+        self._disarm()
+        self._release('shutdown')
+        return super().on_shutdown(state)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """A transition raised: the safe state written last, the driver closed; unconfigured."""
+        self.armed = False
+        self._auto_pending = False
+        try:
+            self._release('error')
+        except Exception as e:
+            self.get_logger().error(f'error processing: {type(e).__name__}: {e}')
+            return TransitionCallbackReturn.FAILURE            # -> finalized
+        return TransitionCallbackReturn.SUCCESS
+
+    def _disarm(self) -> None:
+        self.armed = False
+        self._auto_pending = False
+        if self.state == ENABLED:
+            self._enter_safe(DISABLED, 'deactivated')
+
+    def _release(self, why: str) -> None:
+        """Stop the loop's timers, then the safe ramp and close (see :meth:`close`)."""
+        for timer in self._timers:
+            self.destroy_timer(timer)
+        self._timers = []
+        self._safe_and_close(why)
 
     # -- parameters -----------------------------------------------------------------------
     def _apply(self, changed: dict[str, Any]) -> None:
@@ -194,6 +323,14 @@ class HardwareInterface(Node):
     # -- state machine --------------------------------------------------------------------
     def _publish_state(self) -> None:
         self.pub_state.publish(self._String(data=self.state))
+
+    def _publish_state_safely(self) -> None:
+        """As :meth:`_publish_state`, also after ROS has shut down (then it is skipped)."""
+        try:
+            if self.context.ok():
+                self._publish_state()
+        except Exception:
+            pass
 
     def _enter_safe(self, state: str, reason: str = '') -> None:
         """Go to ``state`` (disabled or fault); the next tick writes the safe command."""
@@ -231,6 +368,10 @@ class HardwareInterface(Node):
             return False, f'latched fault ({self.fault_reason}): call reset or enable false first'
         if self.state == ENABLED:
             return True, 'already enabled'
+        if not self.armed:
+            return False, (f'not armed: lifecycle state {self.lifecycle_state()}; activate '
+                           f'first (ros2 lifecycle set {self.get_fully_qualified_name()} '
+                           'activate)')
         stale = [m for i, m in enumerate('ab') if not self._fresh(i)]
         if stale:
             return False, ('no fresh pressure command from the force controller of muscle '
@@ -364,7 +505,7 @@ class HardwareInterface(Node):
                 self._tick()
                 return
             if not self._started:
-                if self._graph_ready() or (time.monotonic() - self._start_wall
+                if self._graph_ready() or (time.monotonic() - self._configured_wall
                                            > self.params['lockstep_patience_s']):
                     self._started = True
                     self._tick()
@@ -423,6 +564,8 @@ class HardwareInterface(Node):
                 late = [m for i, m in enumerate('ab') if not self._fresh(i)]
                 if late:
                     self._enter_safe(FAULT, self._timeout_text(late))
+            if self.state == ENABLED and not self.armed:
+                self._enter_safe(DISABLED, 'not active')    # cannot be; never move unarmed
             if self.state == ENABLED:
                 pa, pb = self._enabled_command()
             else:
@@ -494,11 +637,11 @@ class HardwareInterface(Node):
         self._last_written = (pa, pb)
         self.written.append((self._sample_ns, pa, pb, self.state))
 
-    def _safe_write(self, pa: float, pb: float) -> None:
+    def _safe_write(self, pa: float, pb: float, why: str = 'shutdown') -> None:
         try:
             self.driver.safe_write(pa, pb)
             self._last_written = (pa, pb)
-            self.written.append((self._sample_ns, pa, pb, 'shutdown'))
+            self.written.append((self._sample_ns, pa, pb, why))
         except Exception as e:
             self.faults['driver'] += 1
             self.get_logger().error(f'driver safe_write failed: {e}')
@@ -583,7 +726,8 @@ class HardwareInterface(Node):
                 ages[f'command_{m}_age_samples'] = 'none' if c is None else self._age(i)
                 ages[f'command_{m}_age_ms'] = ('none' if c is None or self._sample_ns is None
                                                else (self._sample_ns - c[0]) * 1e-6)
-            values = {'state': self.state, 'fault': self.fault_reason, 'driver': p['driver'],
+            values = {'state': self.state, 'lifecycle': self.lifecycle_state(),
+                      'fault': self.fault_reason, 'driver': p['driver'],
                       'mode': 'lockstep' if self.lockstep else 'real time',
                       'rate_hz': p['controller.rate_hz'], 'safe_state': p['safe_state'],
                       **ages,
@@ -615,10 +759,19 @@ class HardwareInterface(Node):
     def close(self) -> None:
         """Ramp into the safe state through the driver and close it; the safe command is the
         last write.  Runs without ROS (after shutdown) and ignores SIGINT/SIGTERM meanwhile."""
-        if self._closed:
+        self.armed = False
+        self._auto_pending = False
+        self._safe_and_close('shutdown')
+
+    def _safe_and_close(self, why: str) -> None:
+        """The safe ramp written through the driver, the final safe command last, then close.
+
+        ``why``: shutdown (the process ends; the state becomes a latched fault, as before),
+        cleanup (disabled) or error.  Nothing happens if the driver is not open.
+        """
+        if not self.driver_open:
             return
-        self._closed = True
-        wall = time.monotonic() - self._start_wall
+        wall = max(time.monotonic() - self._configured_wall, 1e-9)
         self.get_logger().info(
             f'{self._ticks} ticks in {wall:.3g} s wall ({self._ticks * self.dt_s / wall:.3g} '
             f'simulated s per wall s), {self._overruns} periods over 1.5x the nominal')
@@ -629,8 +782,11 @@ class HardwareInterface(Node):
             except (ValueError, OSError):                     # not the main thread
                 pass
         try:
-            if self.state != FAULT:
-                self.state, self.fault_reason = FAULT, 'shutdown'
+            if self.state == ENABLED or (why != 'cleanup' and self.state != FAULT):
+                if why == 'cleanup':
+                    self.state, self.fault_reason = DISABLED, ''
+                else:
+                    self.state, self.fault_reason = FAULT, why
                 self._safe_mode = self.params['safe_state']
                 self._safe_entry_ns = self._sample_ns or 0
                 m = self._measurement
@@ -644,16 +800,18 @@ class HardwareInterface(Node):
             for k in range(steps):
                 self._sample_ns = start + (k + 1) * self._dt_ns
                 pa, pb = self._clamp(*self._safe_command())
-                self._safe_write(pa, pb)
+                self._safe_write(pa, pb, why)
                 if not self.lockstep:
                     time.sleep(self.dt_s)
-            self._safe_write(*final)
-            self.get_logger().info(f'shutdown: safe state {self._safe_mode} written last '
-                                   f'({final[0]:g}, {final[1]:g}) Pa')
+            self._safe_write(*final, why)
+            self.get_logger().info(f'{why}: safe state {self._safe_mode} written last '
+                                   f'({final[0]:g}, {final[1]:g}) Pa; driver closed')
+            self.driver_open = False
             try:
                 self.driver.close()
             except Exception as e:
                 self.get_logger().error(f'driver close failed: {e}')
+            self._publish_state_safely()
         finally:
             for sig, handler in old.items():
                 try:

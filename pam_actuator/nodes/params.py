@@ -46,6 +46,10 @@ def _node_spec() -> dict[str, ParamSpec]:
         ParamSpec('auto_enable', False, '', 'hardware_interface: enable by itself once both '
                   'force controllers answer (allowed with the twin driver only; real I/O waits '
                   'for an explicit enable)', read_only=True),
+        ParamSpec('autostart', True, '', 'hardware_interface: take the lifecycle transitions '
+                  'at start by itself: configure, and with a simulated driver also activate '
+                  '(real I/O is activated by a lifecycle manager or ros2 lifecycle set); false: '
+                  'wait unconfigured for a lifecycle manager', read_only=True),
         ParamSpec('safe_state', 'vent', '', 'hardware_interface: what the valves do when not '
                   'enabled: vent (ramp to 0 Pa), hold (keep the pressures measured on entry) or '
                   'cocontract (ramp to safe_cocontract_pa)',

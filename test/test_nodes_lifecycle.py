@@ -1,0 +1,249 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""Walk the managed ``hardware_interface`` through every lifecycle transition, in-process.
+
+The node runs in a private rclpy Context with the twin driver in lockstep and
+``autostart:=false``; the transitions go through its ``~/change_state`` service (what
+``ros2 lifecycle set`` calls), asked by a second node of the same context.  As in
+``test_faults_nodes_states.py`` the test answers each sample with a constant pressure command
+stamped with the sample and ticks the loop by hand, so each tick is one control period of twin
+time.  From the driver's write log (``written``): outside ACTIVE (and outside ``enabled``)
+every write is the safe one (the vent ramp: never up, 0 Pa once ``safe_ramp_s`` is over);
+every enable after an activation starts from the measured pressures and ramps, with no step
+between consecutive writes above 2 % of the commanded pressure.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+
+pytest.importorskip('rclpy')
+
+from lifecycle_msgs.msg import Transition  # noqa: E402
+from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
+from sensor_msgs.msg import FluidPressure  # noqa: E402
+
+from pam_actuator.nodes.params import NODE_SPEC  # noqa: E402
+
+COMMAND_PA = (3.5e5, 2.5e5)
+RATE_HZ = 1000.0
+RAMP_TICKS = math.ceil(NODE_SPEC['safe_ramp_s'].default * RATE_HZ)
+#: Largest step between two consecutive writes while ramping in (0.2 s ramp at 1 kHz: 0.5 %).
+MAX_STEP_PA = 0.02 * max(COMMAND_PA)
+NAME = '/walk/hardware_interface'
+
+
+@pytest.fixture
+def graph(monkeypatch):
+    """The hardware interface (autostart off) and a client node, in a private context."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from pam_actuator.nodes.hardware_interface import HardwareInterface
+
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=100 + os.getpid() % 45)
+    # lockstep: stamps and ramps on twin time; the long patience keeps the node's own timer
+    # from ticking between the test's ticks
+    node = HardwareInterface(context=ctx, cli_args=[
+        '--ros-args', '-r', '__ns:=/walk', '-p', 'lockstep:=true', '-p', 'autostart:=false',
+        '-p', 'lockstep_patience_s:=60.0', '-p', f'controller.rate_hz:={RATE_HZ}'])
+    client = rclpy.create_node('lifecycle_client', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    executor.add_node(client)
+    yield node, client, executor
+    executor.shutdown()
+    client.destroy_node()
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+
+
+def call(graph, srv_type, service: str, request):
+    """One service call through the executor; the response."""
+    node, client, executor = graph
+    cli = client.create_client(srv_type, f'{NAME}/{service}')
+    try:
+        assert cli.wait_for_service(timeout_sec=10.0), f'{service} not offered'
+        future = cli.call_async(request)
+        executor.spin_until_future_complete(future, timeout_sec=10.0)
+        assert future.done(), f'{service}: no answer'
+        return future.result()
+    finally:
+        client.destroy_client(cli)
+
+
+def transition(graph, transition_id: int) -> bool:
+    """``ros2 lifecycle set``: ChangeState on the node's ``~/change_state``."""
+    return call(graph, ChangeState, 'change_state',
+                ChangeState.Request(transition=Transition(id=transition_id))).success
+
+
+def lifecycle(graph) -> str:
+    """``ros2 lifecycle get``: the label from ``~/get_state``."""
+    return call(graph, GetState, 'get_state', GetState.Request()).current_state.label
+
+
+def run(node, ticks: int, answer: bool = True) -> list:
+    """``ticks`` control periods, answering each sample; the driver writes of these ticks."""
+    start = len(node.written)
+    for _ in range(ticks):
+        if answer and node._sample_ns is not None:
+            for i, p in enumerate(COMMAND_PA):
+                msg = FluidPressure()
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(node._sample_ns, 10 ** 9)
+                msg.fluid_pressure = p
+                node._on_command(msg, i)
+        node._tick()
+    return list(node.written)[start:]
+
+
+def pressures(rows) -> np.ndarray:
+    return np.array([[r[1], r[2]] for r in rows])
+
+
+def assert_safe(rows, ramp_done: bool = False) -> None:
+    """Only the vent ramp: never enabled, never up, 0 Pa after the ramp."""
+    assert rows, 'no write to check'
+    assert all(r[3] != 'enabled' for r in rows)
+    p = pressures(rows)
+    assert np.all(np.diff(p, axis=0) <= 1e-9)
+    if ramp_done:
+        np.testing.assert_array_equal(p, 0.0)
+    elif len(p) > RAMP_TICKS + 1:
+        np.testing.assert_array_equal(p[RAMP_TICKS + 1:], 0.0)
+
+
+def enable_and_ramp(node, previous_pa) -> None:
+    """Enable; the writes ramp in from the measured pressures to the commands, no jump."""
+    m = node._measurement
+    ok, why = node.enable()
+    assert ok, why
+    p = pressures(run(node, 400))
+    assert node.state == 'enabled'
+    np.testing.assert_allclose(p[0], np.clip((m.pressure_a_pa, m.pressure_b_pa), 0.0, None),
+                               atol=1e-6)
+    steps = np.abs(np.diff(np.vstack([previous_pa, p]), axis=0))
+    assert steps.max() < MAX_STEP_PA, f'step of {steps.max():.4g} Pa'
+    np.testing.assert_allclose(p[-1], COMMAND_PA, rtol=1e-9)
+
+
+def test_every_lifecycle_transition_writes_only_the_safe_command_outside_active(graph):
+    node = graph[0]
+    assert lifecycle(graph) == 'unconfigured'
+    assert not node.driver_open and len(node.written) == 0
+    assert not node.enable()[0]                                  # nothing to enable
+    assert transition(graph, Transition.TRANSITION_CONFIGURE)     # -> inactive
+    assert lifecycle(graph) == 'inactive' and node.driver_open
+    assert_safe(run(node, 50))
+    ok, why = node.enable()                                      # inactive: refused
+    assert not ok and 'activate' in why
+    assert_safe(run(node, 20))
+    assert transition(graph, Transition.TRANSITION_ACTIVATE)      # -> active (armed)
+    assert lifecycle(graph) == 'active' and node.state == 'disabled'
+    assert_safe(run(node, 20))                                   # armed, not enabled
+    enable_and_ramp(node, node.written[-1][1:3])
+    assert transition(graph, Transition.TRANSITION_DEACTIVATE)    # active -> inactive
+    assert lifecycle(graph) == 'inactive' and node.state == 'disabled'
+    rows = run(node, 300)
+    assert_safe(rows)
+    assert pressures(rows)[0].max() <= max(COMMAND_PA)           # ramps down from there
+    assert not node.enable()[0]
+    assert transition(graph, Transition.TRANSITION_ACTIVATE)      # re-activation
+    assert_safe(run(node, 20), ramp_done=True)
+    enable_and_ramp(node, node.written[-1][1:3])
+    assert transition(graph, Transition.TRANSITION_DEACTIVATE)
+    assert_safe(run(node, 30))
+    before = len(node.written)
+    assert transition(graph, Transition.TRANSITION_CLEANUP)       # inactive -> unconfigured
+    assert lifecycle(graph) == 'unconfigured' and not node.driver_open
+    rows = list(node.written)[before:]
+    # cleanup finishes the vent ramp through the driver: the safe command is its last write
+    assert all(r[3] == 'cleanup' for r in rows)
+    assert_safe(list(node.written)[before - 30:])
+    np.testing.assert_array_equal(pressures(rows)[-1], 0.0)
+    assert not node.enable()[0]
+    assert transition(graph, Transition.TRANSITION_CONFIGURE)     # a new driver
+    assert lifecycle(graph) == 'inactive' and node.driver_open
+    assert_safe(run(node, 20), ramp_done=True)
+    assert transition(graph, Transition.TRANSITION_ACTIVATE)
+    enable_and_ramp(node, node.written[-1][1:3])
+    before = len(node.written)
+    assert transition(graph, Transition.TRANSITION_ACTIVE_SHUTDOWN)   # active -> finalized
+    assert lifecycle(graph) == 'finalized' and not node.driver_open
+    rows = list(node.written)[before:]
+    p = pressures(rows)
+    assert all(r[3] == 'shutdown' for r in rows) and len(p) == RAMP_TICKS + 1
+    assert np.all(np.diff(p, axis=0) <= 1e-9)
+    np.testing.assert_array_equal(p[-1], 0.0)
+    np.testing.assert_array_equal(node.driver.twin.last_write_pa, 0.0)
+    node.close()                                                 # the driver stays closed
+    assert len(node.written) == before + len(rows)
+
+
+def test_a_raising_transition_ends_in_the_safe_state_through_on_error(graph, monkeypatch):
+    node = graph[0]
+    assert transition(graph, Transition.TRANSITION_CONFIGURE)
+    assert transition(graph, Transition.TRANSITION_ACTIVATE)
+    run(node, 20)
+    enable_and_ramp(node, node.written[-1][1:3])
+
+    def broken() -> None:
+        raise RuntimeError('injected: deactivate fails')
+
+    # a deactivate that raises: rclpy answers ERROR and runs on_error
+    monkeypatch.setattr(node, '_disarm', broken)
+    before = len(node.written)
+    assert not transition(graph, Transition.TRANSITION_DEACTIVATE)
+    assert lifecycle(graph) == 'unconfigured' and not node.driver_open
+    assert not node.armed and node.state == 'fault'
+    rows = list(node.written)[before:]
+    p = pressures(rows)
+    assert all(r[3] == 'error' for r in rows) and len(p) == RAMP_TICKS + 1
+    assert np.all(np.diff(p, axis=0) <= 1e-9)
+    np.testing.assert_array_equal(p[-1], 0.0)
+    np.testing.assert_array_equal(node.driver.twin.last_write_pa, 0.0)
+    # the fault stays latched over a new configure and activate, until reset
+    monkeypatch.undo()
+    assert transition(graph, Transition.TRANSITION_CONFIGURE)
+    assert transition(graph, Transition.TRANSITION_ACTIVATE)
+    assert_safe(run(node, 20), ramp_done=True)
+    assert not node.enable()[0]
+    assert node.reset()[0] and node.state == 'disabled'
+    run(node, 5)
+    enable_and_ramp(node, node.written[-1][1:3])
+
+
+def test_autostart_activates_the_twin_and_auto_enable_needs_active():
+    import rclpy
+    from rclpy.context import Context
+
+    from pam_actuator.nodes.hardware_interface import HardwareInterface
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=100 + os.getpid() % 45)
+    try:
+        node = HardwareInterface(context=ctx, cli_args=[
+            '--ros-args', '-r', '__ns:=/auto', '-p', 'lockstep:=true',
+            '-p', 'auto_enable:=true', '-p', 'lockstep_patience_s:=60.0'])
+        try:
+            assert node.lifecycle_state() == 'active' and node.driver_open
+            assert node.state == 'disabled'
+            run(node, 5)
+            assert node.state == 'enabled'                       # auto_enable, twin only
+            node.trigger_deactivate()
+            assert node.state == 'disabled'
+            assert_safe(run(node, 300))                          # no auto_enable while inactive
+            node.trigger_activate()
+            run(node, 5)
+            assert node.state == 'enabled'
+        finally:
+            node.close()
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
