@@ -150,17 +150,18 @@ class Allocator:
         if abs(dtheta) > lim.angle_max_rad:
             dtheta = math.copysign(lim.angle_max_rad, dtheta)
             input_clipped = True
-        rate = r * theta_rate_rad_s
-        if abs(rate) > lim.rate_max_mps:
-            rate = math.copysign(lim.rate_max_mps, rate)
+        rate_a, rate_b = g.rates(theta_rate_rad_s)
+        if abs(rate_a) > lim.rate_max_mps:
+            rate_a, rate_b = g.rates(math.copysign(lim.rate_max_mps / r, theta_rate_rad_s))
             input_clipped = True
-        la, lb = g.length_a_m - r * dtheta, g.length_b_m + r * dtheta
-        # Length terms of both muscles, eq. (9)-(18); L_a' = -r theta', L_b' = +r theta'.
+        # the sign convention lives in Geometry alone (twin and allocator share it)
+        la, lb = g.lengths(g.theta0_rad + dtheta)
+        # Length terms of both muscles, eq. (9)-(18).
         # A length <= 0 has no model (L**(2/3), L**(-1/3)); beta or V <= 0 neither.
         if not (la > 0.0 and lb > 0.0):
             return self._safe
-        ba, phia, ga, psia, va, dva, _ = ma.terms(la, -rate)
-        bb, phib, gb, psib, vb, dvb, _ = mb.terms(lb, rate)
+        ba, phia, ga, psia, va, dva, _ = ma.terms(la, rate_a)
+        bb, phib, gb, psib, vb, dvb, _ = mb.terms(lb, rate_b)
         if not (ba > 0.0 and bb > 0.0 and va > 0.0 and vb > 0.0):
             return self._safe
         ua, ub = ba * dva / va, bb * dvb / vb                                 # eq. (17)
