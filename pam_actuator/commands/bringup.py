@@ -297,9 +297,13 @@ def _drive(plan: _Plan, children) -> dict[str, Any]:
         state: dict[str, str] = {}
 
         def on_state(msg) -> None:
-            """Follow the hardware interface's state; a fault after enable spoils the run."""
-            if (state.get('hardware') == 'enabled' and msg.data == 'fault'
-                    and not outcome.get('finishing')):
+            """Follow the hardware interface's state; a fault after enable spoils the run.
+
+            The state topic keeps only its newest message: an enable followed at once by a
+            fault can arrive as 'fault' alone, so a successful enable call counts too.
+            """
+            if ((state.get('hardware') == 'enabled' or state.get('enabled_once'))
+                    and msg.data == 'fault' and not outcome.get('finishing')):
                 outcome['fault'] = time.monotonic()
             state['hardware'] = msg.data
 
@@ -459,6 +463,7 @@ def _enable(plan: _Plan, node, client, state: dict, spin, stop, dead,
         if future.done() and future.result() is not None:
             if future.result().success:
                 print('hardware interface enabled', flush=True)
+                state['enabled_once'] = True
                 return True
             reason = future.result().message
         problem = dead()
