@@ -69,6 +69,8 @@ def add_parser(sub) -> None:
                    'without a scenario, until Ctrl-C)')
     p.add_argument('--record', default=None, metavar='DIR',
                    help='record every topic to this new rosbag2 directory')
+    p.add_argument('--overwrite', action='store_true',
+                   help='with --record: replace DIR if it is a previous recording')
     p.add_argument('--lockstep', action='store_true',
                    help='lockstep mode: the twin steps once per answered sample, on /clock, '
                    'and the setpoints of each sample are sent before it exists (reproducible)')
@@ -159,7 +161,9 @@ class _Plan:
         if self.lockstep and self.driver != 'twin':
             raise UsageError(f'--lockstep: needs the twin driver (driver = {self.driver!r})')
         self.rate_hz = float(self.settings['controller.rate_hz'])
-        self.record_dir = (check_new_bag_dir(args.record, '--record') if args.record else None)
+        self.overwrite = bool(args.overwrite)
+        self.record_dir = (check_new_bag_dir(args.record, '--record', self.overwrite)
+                           if args.record else None)
         check_writable(args.plot, '--plot')
         check_writable(args.json, '--json')
         self.plot, self.json = args.plot, args.json
@@ -206,7 +210,8 @@ class _Plan:
             self.namespace, NODE_NAMES['allocator'], self.params_files, others, remaps)))
         if self.record_dir is not None:
             out.append(('recorder', [exe['pam-actuator'], 'record', str(self.record_dir),
-                                     '--namespace', self.namespace]))
+                                     '--namespace', self.namespace]
+                        + (['--overwrite'] if self.overwrite else [])))
         return out
 
 

@@ -26,6 +26,8 @@ def add_parser(sub) -> None:
         'header stamps are kept. '
         'Ctrl-C, SIGTERM or the end of --duration closes the bag.')
     p.add_argument('dir', metavar='DIR', help='bag directory to create (must not exist)')
+    p.add_argument('--overwrite', action='store_true',
+                   help='replace DIR if it is a previous rosbag2 recording')
     p.add_argument('--namespace', default='/', metavar='NS',
                    help='namespace of the suite, e.g. /knee (default: /)')
     p.add_argument('--duration', type=float, default=None, metavar='S',
@@ -33,20 +35,47 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
-def check_new_bag_dir(path: str | Path, option: str) -> Path:
-    """Refuse a bag directory that exists already (nothing is overwritten)."""
+#: What a rosbag2 directory holds; ``--overwrite`` replaces nothing else.
+_BAG_FILES = ('metadata.yaml', '*.mcap', '*.db3', '*.db3-shm', '*.db3-wal')
+
+
+def is_bag_dir(path: Path) -> bool:
+    """True if ``path`` is a rosbag2 directory: metadata.yaml and bag files, nothing else."""
+    if not (path.is_dir() and (path / 'metadata.yaml').is_file()):
+        return False
+    return all(f.is_file() and any(f.match(g) for g in _BAG_FILES) for f in path.iterdir())
+
+
+def check_new_bag_dir(path: str | Path, option: str, overwrite: bool = False) -> Path:
+    """Refuse a bag directory that exists already, unless ``overwrite`` and it is a bag.
+
+    Nothing is removed here; :func:`replace_bag_dir` does that when recording starts.
+    """
     from ..cli import UsageError
 
     path = Path(path)
     if path.exists():
-        raise UsageError(f'{option} {path}: exists already; give a new directory '
-                         '(a bag is never overwritten)')
+        if overwrite and is_bag_dir(path):
+            return path
+        if overwrite:
+            raise UsageError(f'{option} {path}: exists and is not a rosbag2 directory '
+                             '(metadata.yaml and bag files only); --overwrite replaces bags only')
+        raise UsageError(f'{option} {path}: exists already; give a new directory, or '
+                         '--overwrite to replace a previous recording')
     probe = path.resolve().parent
     while not probe.exists():
         probe = probe.parent
     if not probe.is_dir():
         raise UsageError(f'{option} {path}: {probe} is not a directory')
     return path
+
+
+def replace_bag_dir(path: Path) -> None:
+    """Remove a previous recording at ``path`` (checked by :func:`check_new_bag_dir`)."""
+    import shutil
+
+    if path.exists() and is_bag_dir(path):
+        shutil.rmtree(path)
 
 
 def check_duration(value: float | None, option: str = '--duration') -> None:
@@ -64,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
 
     namespace = normalize_namespace(args.namespace)
     check_duration(args.duration)
-    path = check_new_bag_dir(args.dir, 'DIR')
+    path = check_new_bag_dir(args.dir, 'DIR', args.overwrite)
     wanted = {full_topic(namespace, name): kind for name, kind in topics.TYPES.items()}
 
     import rclpy
@@ -75,6 +104,7 @@ def run(args: argparse.Namespace) -> int:
                                  start_parameter_services=False)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
+        replace_bag_dir(path)
         recorder = Recorder(node, path, wanted, custom_data={'pam_actuator.namespace': namespace})
         print(f'recording {len(wanted)} topics of {namespace} to {path} '
               f'({"for %g s" % args.duration if args.duration else "until Ctrl-C"})',
