@@ -24,6 +24,7 @@ pytest.importorskip('rclpy')
 
 from lifecycle_msgs.msg import Transition  # noqa: E402
 from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
+from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
 from sensor_msgs.msg import FluidPressure  # noqa: E402
 
 from pam_actuator.nodes.params import NODE_SPEC  # noqa: E402
@@ -246,4 +247,64 @@ def test_autostart_activates_the_twin_and_auto_enable_needs_active():
             node.close()
             node.destroy_node()
     finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_force_controller_answers_only_when_active_and_restarts_from_rest():
+    import rclpy
+    from rclpy.context import Context
+    from sensor_msgs.msg import JointState
+
+    from pam_actuator.nodes.force_controller import ForceControllerNode
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=100 + os.getpid() % 45)
+    node = ForceControllerNode('force_controller_a', context=ctx, cli_args=[
+        '--ros-args', '-r', '__ns:=/fc', '-p', 'muscle:=a', '-p', 'autostart:=false',
+        '-p', 'sample_timeout_periods:=100000'])
+    stamp = [node.get_clock().now().nanoseconds]
+
+    def sample(force_n: float) -> None:
+        """One sample's three parts (stamped now: fresh by the node clock)."""
+        stamp[0] = max(stamp[0] + 1, node.get_clock().now().nanoseconds)
+        for part, effort in (('states', [force_n, force_n]), ('pressure', [2.0e5, 2.0e5]),
+                             ('reference', [300.0, 300.0])):
+            msg = JointState()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp[0], 10 ** 9)
+            msg.position, msg.velocity, msg.effort = [0.27, 0.27], [0.0, 0.0], effort
+            node._on_part(msg, part)
+
+    def answers(forces) -> list[float]:
+        out = []
+        for f in forces:
+            before = node.answered
+            sample(f)
+            out.append(node.last_output.pressure_cmd_pa if node.answered > before else None)
+        return out
+
+    try:
+        node.hardware_state = 'enabled'            # the filters run on (no reset per step)
+        forces = [290.0, 295.0, 300.0, 305.0, 310.0]
+        assert node._state_machine.current_state[1] == 'unconfigured'
+        assert node.controller is None
+        sample(250.0)
+        assert node.answered == 0                              # unconfigured: silent
+        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        sample(250.0)
+        assert node.answered == 0                              # inactive: silent
+        assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
+        first = answers(forces)
+        assert None not in first and len(set(first)) > 1       # active: answers, filters run
+        answers([280.0] * 20)                                  # the filters' state moves on
+        assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+        assert answers(forces) == [None] * len(forces)         # inactive again: silent
+        assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
+        assert answers(forces) == pytest.approx(first, rel=1e-12)   # from rest, as the first
+        assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+        assert node.trigger_cleanup() == TransitionCallbackReturn.SUCCESS
+        assert node.controller is None
+        assert node.trigger_shutdown() == TransitionCallbackReturn.SUCCESS
+        assert node._state_machine.current_state[1] == 'finalized'
+    finally:
+        node.destroy_node()
         rclpy.try_shutdown(context=ctx)

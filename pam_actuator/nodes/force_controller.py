@@ -17,6 +17,13 @@ lockstep the node clock is the simulated one (``use_sim_time:=true``).
 While ``hardware_state`` is not ``enabled`` the controller still answers (so that the hardware
 can see it is alive) but resets its filters after each step: nothing winds up while the valves
 are in the safe state, and enabling starts from rest.
+
+A managed (lifecycle) node: *configure* builds the controller from the validated parameters
+(FAILURE on a refused set), only ACTIVE answers samples, *deactivate* stops answering and
+resets the filters, *cleanup* drops the controller.  The hardware's ``enable`` is refused while
+either controller does not answer, so an inactive controller keeps the joint from moving.
+``autostart`` (default true) configures and activates at start: a controller moves nothing by
+itself (the hardware interface must be active and enabled), so no driver rule applies here.
 """
 
 from __future__ import annotations
@@ -26,10 +33,10 @@ import sys
 from collections import OrderedDict
 from typing import Any
 
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from ..core.controllers import ForceController
-from ..core.params import SPEC, muscle_keys
+from ..core.params import SPEC, ParameterError, muscle_keys
 from .. import topics
 from .common import (Throttle, all_finite, qos_command, qos_diagnostics, qos_latched,
                      qos_sample, run_node, stamp_ns, status)
@@ -44,10 +51,11 @@ def parameters_for(muscle: str) -> list[str]:
     """Parameters of the controller of one muscle."""
     return (['muscle'] + [n for n in SPEC if n.startswith('controller.')]
             + ['model.zeta_pa', 'model.friction_smoothing_mps', *muscle_keys('model', muscle),
-               'limits.pressure_max_pa', 'sample_timeout_periods', 'diagnostics_rate_hz'])
+               'limits.pressure_max_pa', 'sample_timeout_periods', 'diagnostics_rate_hz',
+               'autostart'])
 
 
-class ForceControllerNode(Node):
+class ForceControllerNode(LifecycleNode):
     """The force controller node of one muscle (see the module docs).
 
     Parameters
@@ -71,8 +79,11 @@ class ForceControllerNode(Node):
         self.muscle = NODE_SPEC['muscle'].validate(raw)
         self.index = 'ab'.index(self.muscle)
         self.params = NodeParameters(self, parameters_for(self.muscle), apply=self._apply)
-        self.controller = ForceController.from_settings(self.params.settings, self.muscle)
-        self.dt_s = self.controller.dt_s
+        #: Built by configure; None while unconfigured.
+        self.controller: ForceController | None = None
+        #: ACTIVE: samples are answered.
+        self.active = False
+        self.dt_s = 1.0 / self.params['controller.rate_hz']
 
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import FluidPressure, JointState
@@ -92,6 +103,7 @@ class ForceControllerNode(Node):
         self.create_subscription(String, topics.HARDWARE_STATE, self._on_state, qos_latched())
 
         self.hardware_state = 'unknown'
+        self._configure_error = ''
         self._parts: OrderedDict[int, dict] = OrderedDict()
         self._answered_ns = -1
         self._last_sample_ns: int | None = None
@@ -107,12 +119,66 @@ class ForceControllerNode(Node):
 
         self.create_timer(1.0 / self.params['diagnostics_rate_hz'], self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if self.params['autostart']:
+            self.trigger_configure()
+            if self.controller is None:
+                raise ParameterError(self._configure_error or 'configure failed')
+            self.trigger_activate()
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Build the controller from the validated parameters."""
+        try:
+            self.controller = ForceController.from_settings(self.params.settings, self.muscle)
+        except ParameterError as e:
+            self._configure_error = str(e)
+            self.get_logger().error(f'configure refused: {e}')
+            return TransitionCallbackReturn.FAILURE
+        self.dt_s = self.controller.dt_s
         self.get_logger().info(f'muscle {self.muscle}, {self.params["controller.type"]} '
                                f'controller at {self.params["controller.rate_hz"]:g} Hz')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Start answering, from rest."""
+        if self.controller is None:
+            return TransitionCallbackReturn.FAILURE
+        self._stop()
+        self.active = True
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop answering; the filters reset."""
+        self._stop()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Drop the controller."""
+        self._stop()
+        self.controller = None
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop answering."""
+        self._stop()
+        return super().on_shutdown(state)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop answering and drop the controller; back to unconfigured."""
+        self.active = False
+        self._parts.clear()
+        self.controller = None
+        return TransitionCallbackReturn.SUCCESS
+
+    def _stop(self) -> None:
+        self.active = False
+        self._parts.clear()
+        if self.controller is not None:
+            self.controller.reset()
 
     def _apply(self, changed: dict[str, Any]) -> None:
         """Rebuild the controller with the new gains (its filters start from rest)."""
-        self.controller = ForceController.from_settings(self.params.settings, self.muscle)
+        if self.controller is not None:
+            self.controller = ForceController.from_settings(self.params.settings, self.muscle)
         self.get_logger().info(f'parameters set: {changed}; controller rebuilt')
 
     def _on_state(self, msg) -> None:
@@ -153,7 +219,7 @@ class ForceControllerNode(Node):
         """One part of a sample; answer the stamp when its three parts are in."""
         try:
             ns = stamp_ns(msg.header.stamp)
-            if ns <= self._answered_ns:
+            if ns <= self._answered_ns or not self.active:
                 return
             vals = self._extract(msg, part)
             if vals is None:
@@ -212,6 +278,7 @@ class ForceControllerNode(Node):
                                         and self.hardware_state == 'enabled')
             o = self.last_output
             values = {'muscle': self.muscle, 'type': self.params['controller.type'],
+                      'lifecycle': self._state_machine.current_state[1],
                       'hardware_state': self.hardware_state, 'answered': self.answered,
                       'stale_samples': self.stale,
                       'sample_age_ms': 'none' if age is None else age * 1e3,

@@ -375,7 +375,7 @@ class HardwareInterface(LifecycleNode):
         stale = [m for i, m in enumerate('ab') if not self._fresh(i)]
         if stale:
             return False, ('no fresh pressure command from the force controller of muscle '
-                           + ' and '.join(stale) + ': is it running?')
+                           + ' and '.join(stale) + ': is it running and active?')
         self.detector.reset()           # a fault that persists is found again at once
         self.state = ENABLED
         self.fault_reason = ''
