@@ -4,8 +4,11 @@
 The same four processes as ``pam-actuator bringup``: ``hardware_interface``, the force
 controllers of muscle a and b (``force_controller_a``, ``force_controller_b``) and
 ``allocator``, all in one namespace and reading the same parameter files.  The suite starts
-disabled; enable it with ``ros2 service call /NS/enable std_srvs/srv/SetBool "{data: true}"``
-(or ``auto_enable:=true`` with the twin driver), then publish setpoints.
+disabled.  ``hardware_interface`` is a lifecycle node that configures itself at start
+(``autostart``), and with the twin driver activates too; real I/O stays inactive until
+``ros2 lifecycle set /NS/hardware_interface activate``.  Then enable it with
+``ros2 service call /NS/enable std_srvs/srv/SetBool "{data: true}"`` (or ``auto_enable:=true``
+with the twin driver), and publish setpoints.
 
 Launch arguments: ``namespace`` (default: none), ``params_file`` (model, gains, twin; default
 the installed config/pam_actuator.yaml), ``nodes_params_file`` (the nodes' own settings and the

@@ -11,6 +11,9 @@ Order of events:
 3. discovery: bringup waits until every node is in the graph, the allocator subscribes the
    setpoints, the recorder has subscribed every published topic and the ``enable`` service is
    there (graph state, no fixed sleeps);
+   then it takes the hardware interface (a lifecycle node started with ``autostart:=false``)
+   through ``configure`` (the driver opens, the safe command is written) and ``activate``
+   (armed: nothing moves yet) by its ``change_state`` service;
 4. with the twin driver, bringup calls ``enable`` (SetBool) until the hardware interface
    accepts (it refuses until both force controllers answer); with a real driver it waits for
    an explicit enable by the user (``hardware_state`` = enabled);
@@ -184,7 +187,9 @@ class _Plan:
         from ..tools.suite import NODE_NAMES, ros_args
 
         common = dict(self.overrides)
-        hardware = dict(common)
+        # the lifecycle transitions are driven from here (configure, activate), once the
+        # suite is connected: see _lifecycle_up
+        hardware = dict(common, autostart=False)
         others = dict(common)
         clock: dict[str, str] = {}
         if self.lockstep:
@@ -374,6 +379,8 @@ def _drive(plan: _Plan, children) -> dict[str, Any]:
                 spin(0.05)
                 missing = ready()
             print(f'suite up in {time.monotonic() - start:.1f} s', flush=True)
+            if not _lifecycle_up(node, spin, stop, dead, outcome):
+                return outcome
             if not _enable(plan, node, enable, state, spin, stop, dead, outcome):
                 return outcome
             outcome['played'] = True
@@ -435,6 +442,48 @@ def _finish(children, client, state: dict, spin) -> None:
         spin(0.05)
     if future.done() and future.result() is not None and future.result().success:
         print('hardware interface disabled', flush=True)
+
+
+def _lifecycle_up(node, spin, stop, dead, outcome: dict) -> bool:
+    """Take the hardware interface (started with ``autostart:=false``) through configure and
+    activate by its ``change_state`` service (as ``ros2 lifecycle set`` does).  Active means
+    armed only: the motion still needs ``enable``."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+
+    from ..tools.suite import NODE_NAMES
+
+    client = node.create_client(ChangeState, f'{NODE_NAMES["hardware_interface"]}/change_state')
+    try:
+        deadline = time.monotonic() + STARTUP_TIMEOUT_S
+        while not client.service_is_ready():
+            if stop.is_set():
+                outcome['interrupted'] = True
+                return False
+            problem = dead() or (f'no service {client.srv_name} within {STARTUP_TIMEOUT_S:g} s'
+                                 if time.monotonic() > deadline else None)
+            if problem:
+                outcome['error'] = problem
+                return False
+            spin(0.05)
+        for label, tid in (('configure', Transition.TRANSITION_CONFIGURE),
+                           ('activate', Transition.TRANSITION_ACTIVATE)):
+            future = client.call_async(ChangeState.Request(transition=Transition(id=tid)))
+            answer_by = time.monotonic() + 10.0
+            while not future.done() and time.monotonic() < answer_by and not stop.is_set():
+                spin(0.05)
+            if stop.is_set():
+                outcome['interrupted'] = True
+                return False
+            if not future.done() or future.result() is None or not future.result().success:
+                outcome['error'] = (f'hardware interface: lifecycle {label} '
+                                    + ('refused (see its log)' if future.done() else
+                                       'not answered within 10 s'))
+                return False
+            print(f'hardware interface: {label} done', flush=True)
+        return True
+    finally:
+        node.destroy_client(client)
 
 
 def _enable(plan: _Plan, node, client, state: dict, spin, stop, dead,

@@ -440,8 +440,10 @@ class _Session:
     def _enable(self) -> bool:
         driver = self.hardware['driver']
         if driver != 'twin':
+            hw = self.enable.srv_name.rsplit('/', 1)[0] + '/hardware_interface'
             print(f'driver {driver}: waiting for your explicit enable (the force controllers '
-                  f'off, the link free, the area clear), e.g. ros2 service call '
+                  f'off, the link free, the area clear), e.g. ros2 lifecycle set {hw} '
+                  f'activate (real I/O starts inactive), then ros2 service call '
                   f'{self.enable.srv_name} std_srvs/srv/SetBool "{{data: true}}"; Ctrl-C '
                   'aborts', flush=True)
             while self.exciter.hardware_state != 'enabled':
