@@ -111,6 +111,18 @@ def status(name: str, hardware_id: str, level: int, message: str, values: dict[s
                             values=[KeyValue(key=k, value=text(v)) for k, v in values.items()])
 
 
+def _shutting_down(rclpy, wait_s: float = 0.5) -> bool:
+    """True if the default context shuts down within ``wait_s``."""
+    import time
+
+    end = time.monotonic() + wait_s
+    while rclpy.ok():
+        if time.monotonic() >= end:
+            return False
+        time.sleep(0.01)
+    return True
+
+
 def run_node(prog: str, factory: Callable[..., Any], argv: list[str] | None = None) -> int:
     """``main`` of a node: validate the command line, spin, shut down cleanly.
 
@@ -142,8 +154,10 @@ def run_node(prog: str, factory: Callable[..., Any], argv: list[str] | None = No
         code = 0
     except Exception:
         # SIGINT/SIGTERM shut the context down; rclpy may then fail inside spin (RCLError
-        # "context is not valid") instead of raising ExternalShutdownException.
-        if rclpy.ok():
+        # "context is not valid", or a pybind RuntimeError from a take that raced the
+        # shutdown) instead of raising ExternalShutdownException.  The context can still
+        # read as ok for a moment after the failed take: give the shutdown that moment.
+        if not _shutting_down(rclpy):
             raise
         code = 0
     finally:
