@@ -34,7 +34,9 @@ RATE_HZ = 1000.0
 RAMP_TICKS = math.ceil(NODE_SPEC['safe_ramp_s'].default * RATE_HZ)
 #: Largest step between two consecutive writes while ramping in (0.2 s ramp at 1 kHz: 0.5 %).
 MAX_STEP_PA = 0.02 * max(COMMAND_PA)
-NAME = '/walk/hardware_interface'
+#: A namespace of this run's own: the service calls cannot reach another run's node.
+NAMESPACE = f'/lifecycle_{os.getpid()}'
+NAME = f'{NAMESPACE}/hardware_interface'
 
 
 @pytest.fixture
@@ -52,7 +54,7 @@ def graph(monkeypatch):
     # lockstep: stamps and ramps on twin time; the long patience keeps the node's own timer
     # from ticking between the test's ticks
     node = HardwareInterface(context=ctx, cli_args=[
-        '--ros-args', '-r', '__ns:=/walk', '-p', 'lockstep:=true', '-p', 'autostart:=false',
+        '--ros-args', '-r', f'__ns:={NAMESPACE}', '-p', 'lockstep:=true', '-p', 'autostart:=false',
         '-p', 'lockstep_patience_s:=60.0', '-p', f'controller.rate_hz:={RATE_HZ}'])
     client = rclpy.create_node('lifecycle_client', context=ctx)
     executor = SingleThreadedExecutor(context=ctx)
