@@ -2,9 +2,10 @@
 """Walk hardware_interface through every transition of its state machine, in-process.
 
 Inside its lifecycle state ACTIVE, ``hardware_interface`` is an explicit state machine
-(disabled, enabled, fault); ``test_nodes_lifecycle.py`` walks the lifecycle transitions.  The node runs in a private rclpy Context with the twin driver in
-lockstep (nothing else is on its graph: the test ticks it, so no timer paces it); the
-test answers each sample with a constant pressure command stamped with the sample (what the
+(disabled, enabled, fault); ``test_nodes_lifecycle.py`` walks the lifecycle transitions.
+The node runs in a private rclpy Context with the twin driver in lockstep (nothing else is on
+its graph: the test ticks it, so no timer paces it); the test answers each sample with a
+constant pressure command stamped with the sample (what the
 force controllers do) and ticks the loop by hand.  Outside ``enabled`` every write must be the
 safe one (the vent ramp: never up, 0 Pa after ``safe_ramp_s``); every enable must start from
 the measured pressures and ramp, without a jump.
