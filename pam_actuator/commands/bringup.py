@@ -265,8 +265,13 @@ def run(args: argparse.Namespace) -> int:
         return 1
     if outcome.get('fault'):
         hardware = next(c for c in children if c.name == 'hardware_interface')
+        try:
+            lines = Path(hardware.log_path).read_text(errors='replace').splitlines()
+        except OSError:
+            lines = []
+        reason = next((line for line in reversed(lines) if '-> fault' in line), '')
         print(f'pam-actuator bringup: the hardware interface went to fault during the run '
-              f'(safe state); its log {hardware.log_path}:\n{hardware.log_tail(3)}',
+              f'(safe state): {reason or "see its log"}; log {hardware.log_path}',
               file=sys.stderr)
         return 1
     if failed:
@@ -386,10 +391,11 @@ def _drive(plan: _Plan, children) -> dict[str, Any]:
             outcome['played'] = True
 
             def child_died() -> bool:
+                """A child exited, or the hardware went to fault: the play ends."""
                 problem = dead()
                 if problem:
                     outcome['error'] = problem.replace('during start-up', 'while running')
-                return problem is not None
+                return problem is not None or bool(outcome.get('fault'))
 
             if plan.scenario is not None:
                 rate = max(plan.rate_hz, MIN_RATE_HZ)
@@ -407,6 +413,10 @@ def _drive(plan: _Plan, children) -> dict[str, Any]:
                     spin(0.05)
             if outcome.get('error'):
                 return outcome
+            # the 'fault' message can arrive before the enable call's answer and so be passed
+            # over by on_state; the state last seen settles it
+            if state.get('hardware') == 'fault' and not outcome.get('fault'):
+                outcome['fault'] = time.monotonic()
             if stop.is_set():
                 outcome['interrupted'] = True
                 print('stopping (signal)', flush=True)

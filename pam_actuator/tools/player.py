@@ -157,7 +157,8 @@ def play_scenario(node, publisher: SetpointPublisher, scenario: Scenario, rate_h
         Ends the play early.
     clock : {'wall', 'sim'}
     spin : callable, optional
-        ``spin(timeout_s)`` processes callbacks (needed for ``clock='sim'``).
+        ``spin(timeout_s)`` processes callbacks (needed for ``clock='sim'``; with ``'wall'``
+        it is called while waiting for the next grid point).
     duration_s : float, optional
         Play this long instead of the scenario's duration; past the scenario's end its last
         values hold.
@@ -202,7 +203,11 @@ def play_scenario(node, publisher: SetpointPublisher, scenario: Scenario, rate_h
             k = max(k + 1, int(t / period) + 1)     # skip grid points missed under load
             delay = start + k * period - time.monotonic()
             if delay > 0.0:
-                stop.wait(delay)
+                # process callbacks while waiting (the caller follows the hardware's state)
+                if spin is not None:
+                    spin(delay)
+                else:
+                    stop.wait(delay)
         publish_at(duration)
         return min(t, duration)
     if clock != 'sim' or spin is None:
