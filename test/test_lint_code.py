@@ -82,11 +82,15 @@ def test_flake8():
 
 
 def test_ament_flake8():
-    main = pytest.importorskip('ament_flake8.main')
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
-        rc, errors = main.main_with_errors(argv=['--linelength', '99', *lint_paths()])
-    assert rc == 0, '\n'.join(errors) + out.getvalue()
+    pytest.importorskip('ament_flake8.main')
+    # in a subprocess: flake8 forks a worker pool, and forking this pytest process after the
+    # in-process rclpy tests started their threads can crash the child
+    code = ('import sys; from ament_flake8.main import main_with_errors; '
+            'rc, errors = main_with_errors(argv=sys.argv[1:]); print(*errors, sep="\\n"); '
+            'sys.exit(rc)')
+    p = subprocess.run([sys.executable, '-c', code, '--linelength', '99', *lint_paths()],
+                       cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stdout + p.stderr
 
 
 def run_pep257(ignore: list[str], paths: list[str]) -> tuple[int, str]:
