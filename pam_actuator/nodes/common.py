@@ -166,5 +166,11 @@ def run_node(prog: str, factory: Callable[..., Any], argv: list[str] | None = No
             if close is not None:
                 close()
             node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            rclpy.try_shutdown()
+        except RuntimeError as e:
+            # rclpy's signal handler can shut the context down between try_shutdown's check
+            # and its call ("rcl_shutdown already called"): the process is ending either way
+            if 'already called' not in str(e):
+                raise
     return code
