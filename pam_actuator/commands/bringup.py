@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import tempfile
 import time
@@ -222,34 +221,15 @@ class _Plan:
 
 def run(args: argparse.Namespace) -> int:
     """Bring the suite up, play, record, stop, analyse."""
-    from ..tools.suite import start_child, stop_children
+    from ..tools.suite import run_children
 
     plan = _Plan(args)
     print(f'suite in {plan.namespace}: driver {plan.driver}, '
           f'{"lockstep" if plan.lockstep else "real time"} at {plan.rate_hz:g} Hz, '
           f'{plan.settings["controller.type"]} controllers; logs in {plan.log_dir}', flush=True)
-    # children first, before this process starts any DDS thread (fork safety)
-    children = []
-    try:
-        for name, argv in plan.children():
-            children.append(start_child(name, argv, plan.log_dir, os.environ))
-        for c in children:
-            print(f'  started {c.name} (pid {c.pid})', flush=True)
-        outcome = _drive(plan, children)
-    finally:
-        recorder = [c for c in children if c.name == 'recorder']
-        nodes = [c for c in children if c.name != 'recorder']
-        codes = stop_children(recorder)
-        codes.update(stop_children(nodes))
+    outcome, children, codes = run_children('pam-actuator bringup', plan.children(),
+                                            plan.log_dir, lambda kids: _drive(plan, kids))
     failed = {name: code for name, code in codes.items() if code != 0}
-    for name, code in codes.items():
-        child = next(c for c in children if c.name == name)
-        note = f' after {", ".join(child.signals_sent)}' if child.signals_sent else ''
-        print(f'  {name} exited with code {code}{note}')
-    for name in failed:
-        child = next(c for c in children if c.name == name)
-        print(f'pam-actuator bringup: {name} failed (exit code {failed[name]}); log '
-              f'{child.log_path}:\n{child.log_tail()}', file=sys.stderr)
     metrics = None
     if plan.record_dir is not None and (plan.record_dir / 'metadata.yaml').is_file():
         print(f'bag: {plan.record_dir}')

@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-import os
 import sys
 import tempfile
 import time
@@ -186,7 +185,7 @@ def twin_profile(settings, seed: int, duration_s: float):
 
 def run(args: argparse.Namespace) -> int:
     """Start what is asked, play the profile, stop everything; the exit code says how it went."""
-    from ..tools.suite import start_child, stop_children
+    from ..tools.suite import run_children
 
     plan = _Plan(args)
     prof = plan.profile
@@ -196,27 +195,10 @@ def run(args: argparse.Namespace) -> int:
           f'{prof.pressure_b_pa.max() * 1e-5:.3g} bar', flush=True)
     if plan.log_dir is not None:
         print(f'logs in {plan.log_dir}', flush=True)
-    children = []
-    outcome: dict[str, Any] = {}
-    # children first, before this process starts any DDS thread (fork safety)
-    try:
-        for name, argv in plan.children():
-            children.append(start_child(name, argv, plan.log_dir, os.environ))
-            print(f'  started {name} (pid {children[-1].pid})', flush=True)
-        outcome = _drive(plan, children)
-    finally:
-        recorder = [c for c in children if c.name == 'recorder']
-        nodes = [c for c in children if c.name != 'recorder']
-        codes = stop_children(recorder)
-        codes.update(stop_children(nodes))
-    for name, code in codes.items():
-        child = next(c for c in children if c.name == name)
-        note = f' after {", ".join(child.signals_sent)}' if child.signals_sent else ''
-        print(f'  {name} exited with code {code}{note}')
+    outcome, children, codes = run_children('pam-actuator excite', plan.children(),
+                                            plan.log_dir, lambda kids: _drive(plan, kids))
+    outcome = outcome or {}
     failed = [c for c in children if codes.get(c.name) != 0]
-    for child in failed:
-        print(f'pam-actuator excite: {child.name} failed (exit code {codes[child.name]}); log '
-              f'{child.log_path}:\n{child.log_tail()}', file=sys.stderr)
     if 'summary' in outcome:
         print(outcome['summary'])
     if plan.record_dir is not None and (plan.record_dir / 'metadata.yaml').is_file():

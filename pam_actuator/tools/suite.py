@@ -21,7 +21,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 __all__ = ['Child', 'find_executable', 'ros_args', 'start_child', 'stop_children',
            'NODE_NAMES']
@@ -177,6 +177,41 @@ def _wait_all(children: Iterable[Child], timeout_s: float) -> list[Child]:
         time.sleep(0.02)
         running = [c for c in running if c.poll() is None]
     return running
+
+
+def run_children(prog: str, specs: Sequence[tuple[str, list[str]]], log_dir: Path,
+                 drive: Callable[[list[Child]], Any]) -> tuple[Any, list[Child], dict[str, int]]:
+    """Start the children, run ``drive(children)``, stop them and report their exit codes.
+
+    The children start before this process creates any DDS thread (fork safety).  At the end,
+    whatever happened, the recorder is stopped first, so that it closes its bag while the nodes
+    still publish, then the nodes.  Each exit code is printed, and each failure with the tail
+    of its log on stderr, prefixed with ``prog``.
+
+    Returns
+    -------
+    (result of drive, children, exit code per child name)
+    """
+    children: list[Child] = []
+    result = None
+    try:
+        for name, argv in specs:
+            children.append(start_child(name, argv, log_dir, os.environ))
+            print(f'  started {name} (pid {children[-1].pid})', flush=True)
+        result = drive(children)
+    finally:
+        codes = stop_children([c for c in children if c.name == 'recorder'])
+        codes.update(stop_children([c for c in children if c.name != 'recorder']))
+        for child in children:
+            if child.name not in codes:
+                continue
+            note = f' after {", ".join(child.signals_sent)}' if child.signals_sent else ''
+            print(f'  {child.name} exited with code {codes[child.name]}{note}')
+        for child in children:
+            if codes.get(child.name, 0) != 0:
+                print(f'{prog}: {child.name} failed (exit code {codes[child.name]}); log '
+                      f'{child.log_path}:\n{child.log_tail()}', file=sys.stderr)
+    return result, children, codes
 
 
 def stop_children(children: Sequence[Child], sigint_wait_s: float = 10.0,
