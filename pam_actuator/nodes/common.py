@@ -76,6 +76,47 @@ def all_finite(values: Iterable[float]) -> bool:
         return False
 
 
+class StampMatcher:
+    """Join the parts of one hardware sample by their header stamp.
+
+    A sample is complete when ``parts`` different parts with the same stamp are in.  Each stamp
+    is completed at most once and in order: parts of a stamp at or before the last completed
+    one are ignored, and only the ``keep`` newest stamps are held while their parts arrive.
+    In lockstep this makes the answers deterministic, whatever order the topics arrive in.
+    """
+
+    def __init__(self, parts: int, keep: int = 32) -> None:
+        from collections import OrderedDict
+
+        self.parts = parts
+        self.keep = keep
+        self.answered_ns = -1
+        self._pending: OrderedDict[int, dict] = OrderedDict()
+
+    def is_old(self, ns: int) -> bool:
+        """True if stamp ``ns`` (ns) is at or before the last completed one."""
+        return ns <= self.answered_ns
+
+    def add(self, ns: int, part: str, values: Any) -> dict | None:
+        """Add one part; the sample's parts by name once it is complete, else None."""
+        if ns <= self.answered_ns:
+            return None
+        entry = self._pending.setdefault(ns, {})
+        entry[part] = values
+        while len(self._pending) > self.keep:
+            self._pending.popitem(last=False)
+        if len(entry) < self.parts:
+            return None
+        for old in [k for k in self._pending if k <= ns]:
+            del self._pending[old]
+        self.answered_ns = ns
+        return entry
+
+    def clear(self) -> None:
+        """Drop the parts of incomplete samples (the last completed stamp is kept)."""
+        self._pending.clear()
+
+
 class Throttle:
     """Let a message through at most once per ``period_s`` of monotonic time."""
 

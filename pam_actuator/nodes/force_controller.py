@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import math
 import sys
-from collections import OrderedDict
 from typing import Any
 
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -38,8 +37,8 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from ..core.controllers import ForceController
 from ..core.params import SPEC, ParameterError, muscle_keys
 from .. import topics
-from .common import (Throttle, all_finite, qos_command, qos_diagnostics, qos_latched,
-                     qos_sample, run_node, stamp_ns, status)
+from .common import (StampMatcher, Throttle, all_finite, qos_command, qos_diagnostics,
+                     qos_latched, qos_sample, run_node, stamp_ns, status)
 from .params import NODE_SPEC, NodeParameters
 
 __all__ = ['ForceControllerNode', 'main', 'parameters_for']
@@ -104,8 +103,7 @@ class ForceControllerNode(LifecycleNode):
 
         self.hardware_state = 'unknown'
         self._configure_error = ''
-        self._parts: OrderedDict[int, dict] = OrderedDict()
-        self._answered_ns = -1
+        self._matcher = StampMatcher(3, _KEEP)
         self._last_sample_ns: int | None = None
         self.last_output = None
         self.answered = 0
@@ -165,13 +163,13 @@ class ForceControllerNode(LifecycleNode):
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Stop answering and drop the controller; back to unconfigured."""
         self.active = False
-        self._parts.clear()
+        self._matcher.clear()
         self.controller = None
         return TransitionCallbackReturn.SUCCESS
 
     def _stop(self) -> None:
         self.active = False
-        self._parts.clear()
+        self._matcher.clear()
         if self.controller is not None:
             self.controller.reset()
 
@@ -219,24 +217,23 @@ class ForceControllerNode(LifecycleNode):
         """One part of a sample; answer the stamp when its three parts are in."""
         try:
             ns = stamp_ns(msg.header.stamp)
-            if ns <= self._answered_ns or not self.active:
+            if self._matcher.is_old(ns) or not self.active:
                 return
             vals = self._extract(msg, part)
             if vals is None:
                 return
-            entry = self._parts.setdefault(ns, {})
-            entry[part] = vals
-            while len(self._parts) > _KEEP:
-                self._parts.popitem(last=False)
-            if len(entry) == 3:
+            entry = self._matcher.add(ns, part, vals)
+            if entry is not None:
                 self._answer(ns, entry)
         except Exception as e:
             self._callback_fault(part, e)
 
+    @property
+    def _answered_ns(self) -> int:
+        """Stamp (ns) of the last sample answered."""
+        return self._matcher.answered_ns
+
     def _answer(self, ns: int, entry: dict) -> None:
-        for old in [k for k in self._parts if k <= ns]:
-            del self._parts[old]
-        self._answered_ns = ns
         self._last_sample_ns = ns
         age_s = (self.get_clock().now().nanoseconds - ns) * 1e-9
         limit_s = self.params['sample_timeout_periods'] * self.dt_s

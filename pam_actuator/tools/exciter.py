@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import csv
 import math
-from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,6 +28,7 @@ import numpy as np
 
 from .. import topics
 from ..errors import UsageError
+from ..nodes.common import StampMatcher, stamp_ns
 
 __all__ = ['Profile', 'load_profile_csv', 'check_profile', 'Exciter', 'EXCITER_NODE_NAME',
            'PROFILE_COLUMNS', 'recorded_samples']
@@ -257,8 +257,7 @@ class Exciter:
         self.refused = 0
         self.faults = {'muscle_states': 0, 'muscle_pressures': 0, 'callback': 0}
         self.errors: list[str] = []
-        self._parts: OrderedDict[int, dict] = OrderedDict()
-        self._answered_ns = -1
+        self._matcher = StampMatcher(2, _KEEP)
         self.ranges = {key: _Range() for key in ('pressure_a_pa', 'pressure_b_pa', 'force_a_n',
                                                  'force_b_n', 'theta_rad')}
 
@@ -310,26 +309,20 @@ class Exciter:
     def _on_part(self, msg, part: str) -> None:
         """One part of a sample; answer the stamp once both parts are in."""
         try:
-            ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-            if ns <= self._answered_ns:
+            ns = stamp_ns(msg.header.stamp)
+            if self._matcher.is_old(ns):
                 return
             # effort: the load cells (N) or the pressures (Pa) of [muscle_a, muscle_b]
             if len(msg.effort) < 2:
                 self.faults['muscle_states' if part == 'states' else 'muscle_pressures'] += 1
                 return
-            entry = self._parts.setdefault(ns, {})
-            entry[part] = (float(msg.effort[0]), float(msg.effort[1]))
-            while len(self._parts) > _KEEP:
-                self._parts.popitem(last=False)
-            if len(entry) == 2:
+            entry = self._matcher.add(ns, part, (float(msg.effort[0]), float(msg.effort[1])))
+            if entry is not None:
                 self._answer(ns, entry)
         except Exception as e:
             self._callback_fault(part, e)
 
     def _answer(self, ns: int, entry: dict) -> None:
-        for old in [k for k in self._parts if k <= ns]:
-            del self._parts[old]
-        self._answered_ns = ns
         if self.t0_ns is None and self.hardware_state == 'enabled':
             self.t0_ns = ns
         t_s = 0.0 if self.t0_ns is None else (ns - self.t0_ns) * 1e-9
