@@ -279,8 +279,8 @@ def _drive(plan: _Plan, children) -> dict[str, Any]:
     from .. import topics
     from ..tools.player import (MIN_RATE_HZ, PLAYER_NODE_NAME, LockstepRelay,
                                 SetpointPublisher, play_scenario)
-    from ..tools.recorder import RECORDER_NODE_NAME
-    from ..tools.rosutil import StopSignal, full_topic, ros_context
+    from ..tools.recorder import RECORDER_NODE_NAME, recorder_missing
+    from ..tools.rosutil import StopSignal, ros_context
     from ..tools.suite import NODE_NAMES
 
     outcome: dict[str, Any] = {}
@@ -337,13 +337,7 @@ def _drive(plan: _Plan, children) -> dict[str, Any]:
                                       or node.count_publishers(relay.upstream.topic_name) < 1):
                 return 'the force references through the lockstep relay'
             if plan.record_dir is not None:
-                for name in topics.TYPES:
-                    full = full_topic(plan.namespace, name)
-                    if not node.get_publishers_info_by_topic(full):
-                        continue
-                    if not any(i.node_name == RECORDER_NODE_NAME
-                               for i in node.get_subscriptions_info_by_topic(full)):
-                        return f'the recorder on {full}'
+                return recorder_missing(node, plan.namespace)
             return None
 
         try:

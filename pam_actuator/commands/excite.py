@@ -294,9 +294,7 @@ class _Session:
     # -- 3. discovery -----------------------------------------------------------------------
     def _missing(self) -> str | None:
         """What is still missing, or None when everything is connected."""
-        from .. import topics
-        from ..tools.recorder import RECORDER_NODE_NAME
-        from ..tools.rosutil import full_topic
+        from ..tools.recorder import RECORDER_NODE_NAME, recorder_missing
         from ..tools.suite import NODE_NAMES
 
         node, ns = self.node, self.plan.namespace
@@ -312,13 +310,7 @@ class _Session:
         if self.plan.record_dir is not None:
             if RECORDER_NODE_NAME not in present:
                 return f'the node {RECORDER_NODE_NAME}'
-            for name in topics.TYPES:
-                full = full_topic(ns, name)
-                if not node.get_publishers_info_by_topic(full):
-                    continue
-                if not any(i.node_name == RECORDER_NODE_NAME
-                           for i in node.get_subscriptions_info_by_topic(full)):
-                    return f'the recorder on {full}'
+            return recorder_missing(node, ns)
         return None
 
     def _others(self) -> str | None:

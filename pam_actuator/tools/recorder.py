@@ -39,6 +39,22 @@ BAG_VERSION = 9
 _QUEUE_DEPTH = 1000
 
 
+def recorder_missing(node, namespace: str) -> str | None:
+    """The first topic of the suite in ``namespace`` that has a publisher but no recorder
+    subscription yet (``'the recorder on /ns/topic'``), or None when the recorder is on all."""
+    from .. import topics
+    from .rosutil import full_topic
+
+    for name in topics.TYPES:
+        full = full_topic(namespace, name)
+        if not node.get_publishers_info_by_topic(full):
+            continue
+        if not any(i.node_name == RECORDER_NODE_NAME
+                   for i in node.get_subscriptions_info_by_topic(full)):
+            return f'the recorder on {full}'
+    return None
+
+
 def _to_rosbags_qos(profile):
     """An rclpy QoSProfile as a ``rosbags`` Qos for metadata.yaml."""
     from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
