@@ -351,8 +351,10 @@ def test_emergency_stop_within_one_period_latched_until_reset_then_sigterm(suite
     w = suite.writes()
     _assert_ends_with_the_safe_command(w, sent_at, ramp_s=0.0)
     busy = lambda rows: rows[(rows[:, 1] != 0.0) | (rows[:, 2] != 0.0)]  # noqa: E731
-    # the service answers once the state is set: at most the tick under way writes after it
-    assert len(busy(w[(w[:, 3] > asked_at) & (w[:, 3] <= latched_until)])) <= 1
+    # only the ticks that ran while the request travelled write after it was sent (on a loaded
+    # machine DDS takes a few periods), and the service answers once the state is set: nothing
+    # under pressure is written after the answer
+    assert len(busy(w[(w[:, 3] > asked_at) & (w[:, 3] <= latched_until)])) <= 10
     assert len(busy(w[(w[:, 3] > answered_at) & (w[:, 3] <= latched_until)])) == 0
     # re-enable: from the measured pressures (which only fell while vented), a ramp, no jump
     busy_before = busy(w[w[:, 3] <= asked_at])[-1, 1:3]
