@@ -491,6 +491,11 @@ class _Session:
             if ex.last_time_s >= next_report:
                 print(f'  {ex.last_time_s:.0f} s of {self.plan.duration_s:g} s', flush=True)
                 next_report += report_every_s
+        # discovery has no end: a publisher seen only now mixed its commands into the play too
+        problem = self._others()
+        if problem:
+            self.outcome['error'] = f'at the end of the profile: {problem}'
+            return
         print(f'profile played to its end ({ex.played} samples)', flush=True)
 
     # -- 6. end -----------------------------------------------------------------------------
