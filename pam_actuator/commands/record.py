@@ -14,6 +14,8 @@ from ..tools.recorder import RECORDER_NODE_NAME
 
 #: How often the graph is looked at for topics whose publishers have not appeared yet (s).
 GRAPH_POLL_S = 0.2
+#: Seconds between two takes of the queued messages (the queues hold 1000 per topic).
+DRAIN_PERIOD_S = 0.005
 
 
 def add_parser(sub) -> None:
@@ -97,13 +99,10 @@ def run(args: argparse.Namespace) -> int:
     wanted = {full_topic(namespace, name): kind for name, kind in topics.TYPES.items()}
 
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
 
     with StopSignal() as stop, ros_context() as context:
         node = rclpy.create_node(RECORDER_NODE_NAME, namespace=namespace, context=context,
                                  start_parameter_services=False)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
         replace_bag_dir(path)
         recorder = Recorder(node, path, wanted, custom_data={'pam_actuator.namespace': namespace})
         print(f'recording {len(wanted)} topics of {namespace} to {path} '
@@ -119,10 +118,12 @@ def run(args: argparse.Namespace) -> int:
                 if now >= next_poll:
                     recorder.poll_graph()
                     next_poll = now + GRAPH_POLL_S
-                executor.spin_once(timeout_sec=0.05)
+                # no executor: take what the middleware queued, then sleep (see Recorder.drain)
+                recorder.drain()
+                stop.event.wait(DRAIN_PERIOD_S)
+            recorder.drain()
         finally:
             recorder.close()
-            executor.remove_node(node)
             node.destroy_node()
     total = sum(recorder.counts.values())
     missing = [n for n in wanted if n not in recorder.subscribed]

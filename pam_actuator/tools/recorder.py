@@ -91,7 +91,8 @@ class Recorder:
     Parameters
     ----------
     node : rclpy.node.Node
-        The node whose subscriptions receive the messages (the caller spins it).
+        The node whose subscriptions receive the messages: the caller either calls
+        :meth:`drain` every few milliseconds (``pam-actuator record``) or spins the node.
     path : str or Path
         The bag directory; must not exist yet.
     topics : mapping of str to str
@@ -114,6 +115,7 @@ class Recorder:
         self._writer.open()
         self._pending = dict(topics)
         self._subscriptions = []
+        self._taking: list = []
         self._wrong_type: set[str] = set()
         self.counts: dict[str, int] = {name: 0 for name in topics}
         self.closed = False
@@ -146,22 +148,39 @@ class Recorder:
                 raw=True)
             holder.append(sub)
             self._subscriptions.append(sub)
+            self._taking.append((name, connection, sub))
             del self._pending[name]
 
     def _on_message(self, name: str, connection, holder: list, data: bytes, info) -> None:
         """Write one raw message at its publication time, then every message already queued on
-        the same subscription: one executor round per burst instead of per message, so that
-        the recorder keeps up with a 1 kHz suite (the publishers keep only a few samples)."""
+        the same subscription: one executor round per burst instead of per message."""
         if self.closed:
             return
         self._write(name, connection, data, info)
-        sub = holder[0] if holder else None
-        while sub is not None and not self.closed:
+        if holder:
+            self._take_all(name, connection, holder[0])
+
+    def _take_all(self, name: str, connection, sub) -> int:
+        n = 0
+        while not self.closed:
             with sub.handle:
                 taken = sub.handle.take_message(sub.msg_type, True)
             if taken is None:
-                break
+                return n
             self._write(name, connection, taken[0], taken[1])
+            n += 1
+        return n
+
+    def drain(self) -> int:
+        """Write every message queued on every subscription; the number written.
+
+        The way to record without an executor: the middleware queues up to 1000 messages per
+        topic in the subscription, so calling this every few milliseconds loses nothing, and
+        costs no executor round (wait-set rebuild, callback dispatch) per message, which at
+        a 1 kHz suite's ~10 000 messages/s is most of a core.
+        """
+        return sum(self._take_all(name, connection, sub)
+                   for name, connection, sub in self._taking)
 
     def _write(self, name: str, connection, data: bytes, info) -> None:
         stamp_ns = 0
@@ -182,4 +201,5 @@ class Recorder:
         for sub in self._subscriptions:
             self.node.destroy_subscription(sub)
         self._subscriptions.clear()
+        self._taking.clear()
         self._writer.close()
