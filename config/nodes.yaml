@@ -22,3 +22,5 @@
     torque_slew_nm_per_s: 500.0
     stiffness_slew_nm_per_rad_s: 500.0
     diagnostics_rate_hz: 5.0
+    executor: 'events'
+    realtime_priority: 50

@@ -64,8 +64,9 @@ def prepare_environment() -> dict:
 def _params_files(rate_hz: float) -> list[str]:
     """The parameter files bringup gives every node by default, then one with the rate.
 
-    The rate goes in a file of its own, last: a ``-p controller.rate_hz:=...`` after
-    ``--params-file config/nodes.yaml`` was seen not to override the file's 500 Hz.
+    The rate (and ``realtime_priority: 0``) go in a file of its own, last: a
+    ``-p controller.rate_hz:=...`` after ``--params-file config/nodes.yaml`` was seen not to
+    override the file's 500 Hz.
     """
     from ..commands import bringup
 
@@ -74,8 +75,10 @@ def _params_files(rate_hz: float) -> list[str]:
     else:
         default = bringup.default_params_file()
         files = [str(default)] if default else []
+    # normal scheduling, as the relays and the composition have: a suite at a real-time
+    # priority would take the CPU from the floor it is compared with
     path = Path(tempfile.gettempdir()) / f'pam_actuator_bench_rate_{float(rate_hz):g}hz.yaml'
-    path.write_text('/**:\n  ros__parameters:\n    controller:\n'
+    path.write_text('/**:\n  ros__parameters:\n    realtime_priority: 0\n    controller:\n'
                     f'      rate_hz: {float(rate_hz)!r}\n')
     return files + [str(path)]
 

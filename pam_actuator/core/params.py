@@ -469,7 +469,8 @@ NODE_ONLY = frozenset({'use_sim_time', 'muscle', 'driver', 'qos_depth', 'publish
                        'enable_ramp_s',
                        'command_timeout_periods', 'sample_timeout_periods',
                        'setpoint_timeout_s', 'torque_slew_nm_per_s',
-                       'stiffness_slew_nm_per_rad_s', 'diagnostics_rate_hz'})
+                       'stiffness_slew_nm_per_rad_s', 'diagnostics_rate_hz', 'executor',
+                       'realtime_priority'})
 
 
 def parse_override(text: str, spec: Mapping[str, ParamSpec] | None = None) -> tuple[str, Any]:

@@ -39,7 +39,8 @@ __all__ = ['AllocatorNode', 'main', 'PARAMETERS']
 
 PARAMETERS = ([n for n in SPEC if n.startswith(('geometry.', 'model.', 'limits.'))]
               + ['controller.rate_hz', 'setpoint_timeout_s', 'torque_slew_nm_per_s',
-                 'stiffness_slew_nm_per_rad_s', 'diagnostics_rate_hz'])
+                 'stiffness_slew_nm_per_rad_s', 'diagnostics_rate_hz', 'executor',
+                 'realtime_priority'])
 
 _KEEP = 32          # samples kept for matching joint_states and muscle_pressures by stamp
 

@@ -24,7 +24,8 @@ from typing import Any, Callable, Iterable
 from ..core.params import ParameterError
 
 __all__ = ['qos_sample', 'qos_latched', 'qos_command', 'qos_diagnostics', 'stamp_ns',
-           'to_time_msg', 'all_finite', 'Throttle', 'status', 'run_node']
+           'to_time_msg', 'all_finite', 'Throttle', 'status', 'make_executor',
+           'set_realtime_priority', 'run_node']
 
 
 def _qos(depth: int, latched: bool):
@@ -164,6 +165,88 @@ def _shutting_down(rclpy, wait_s: float = 0.5) -> bool:
     return True
 
 
+def make_executor(kind: str, context=None):
+    """The executor that spins a node: ``events`` or ``single``.
+
+    ``events`` is rclpy's EventsExecutor (``rclpy.experimental``): the middleware's events are
+    queued and dispatched in C++, where the SingleThreadedExecutor (``single``) rebuilds a wait
+    set of every entity in Python before each callback.  Spin it with :func:`spin_until_shutdown`
+    (its ``spin()`` can stop dispatching timers in rclpy 7.1; ``spin_once`` does not).  It does
+    not take raw (serialized) subscriptions.
+    """
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    if kind == 'single':
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor(context=context)
+    raise ParameterError(f'executor = {kind!r}: must be one of events, single')
+
+
+def spin_until_shutdown(executor, context) -> None:
+    """Dispatch callbacks until the context shuts down (SIGINT, SIGTERM, rclpy.shutdown)."""
+    while context.ok():
+        executor.spin_once(timeout_sec=0.1)
+
+
+def set_realtime_priority(priority: int) -> str:
+    """Run every thread of this process under SCHED_FIFO at ``priority`` (1-98; 0: leave the
+    scheduling as it is).  Threads started later inherit it from the thread that starts them.
+
+    Returns
+    -------
+    str
+        ``''`` on success (or for 0), else why it was not applied (the caller warns and goes on
+        at normal priority).
+    """
+    import os
+
+    if priority <= 0:
+        return ''
+    if not hasattr(os, 'sched_setscheduler'):
+        return 'SCHED_FIFO is not available on this system'
+    param = os.sched_param(priority)
+    try:
+        for tid in os.listdir('/proc/self/task'):
+            try:
+                os.sched_setscheduler(int(tid), os.SCHED_FIFO, param)
+            except ProcessLookupError:                 # a thread that has just ended
+                pass
+    except PermissionError:
+        return ('permission denied: needs root, CAP_SYS_NICE or an rtprio limit of at least '
+                f'{priority} (ulimit -r; /etc/security/limits.conf)')
+    except OSError as e:
+        return str(e)
+    return ''
+
+
+def _process_settings(node) -> None:
+    """``realtime_priority`` (wall-clock runs only) and a frozen start-up heap, logged."""
+    import gc
+
+    # The start-up heap (numpy, scipy, rclpy, message classes) is never scanned again by
+    # the cyclic collector: a full collection over it took 35-140 ms in these processes,
+    # i.e. dozens of control periods.
+    gc.collect()
+    gc.freeze()
+    if not node.has_parameter('realtime_priority'):
+        return
+    priority = node.get_parameter('realtime_priority').value
+    simulated = (getattr(node, 'lockstep', False)
+                 or node.get_parameter('use_sim_time').value)
+    if priority <= 0 or simulated:
+        return                     # lockstep runs as fast as it can: never at a real-time priority
+    why = set_realtime_priority(priority)
+    if why:
+        node.get_logger().warning(f'realtime_priority {priority} not applied ({why}); running '
+                                  'at normal priority, where a loaded machine can delay the '
+                                  'loop by several control periods')
+    else:
+        node.get_logger().info(f'scheduling: SCHED_FIFO priority {priority}')
+
+
 def run_node(prog: str, factory: Callable[..., Any], argv: list[str] | None = None) -> int:
     """``main`` of a node: validate the command line, spin, shut down cleanly.
 
@@ -187,7 +270,12 @@ def run_node(prog: str, factory: Callable[..., Any], argv: list[str] | None = No
     code = 0
     try:
         node = factory(args)
-        rclpy.spin(node)
+        kind = (node.get_parameter('executor').value if node.has_parameter('executor')
+                else 'single')
+        executor = make_executor(kind, node.context)
+        executor.add_node(node)
+        _process_settings(node)
+        spin_until_shutdown(executor, node.context)
     except ParameterError as e:
         print(f'{prog}: error: {e}', file=sys.stderr)
         code = 2

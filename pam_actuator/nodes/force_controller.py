@@ -51,7 +51,7 @@ def parameters_for(muscle: str) -> list[str]:
     return (['muscle'] + [n for n in SPEC if n.startswith('controller.')]
             + ['model.zeta_pa', 'model.friction_smoothing_mps', *muscle_keys('model', muscle),
                'limits.pressure_max_pa', 'sample_timeout_periods', 'diagnostics_rate_hz',
-               'autostart'])
+               'autostart', 'executor', 'realtime_priority'])
 
 
 class ForceControllerNode(LifecycleNode):

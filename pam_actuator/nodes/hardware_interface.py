@@ -73,7 +73,7 @@ PARAMETERS = ([n for n in SPEC if n.startswith(_PREFIXES)]
                  'controller.valve_time_constant_s', 'driver', 'driver_config',
                  'lockstep', 'lockstep_patience_s', 'auto_enable', 'autostart', 'safe_state',
                  'safe_ramp_s', 'safe_cocontract_pa', 'enable_ramp_s', 'command_timeout_periods',
-                 'diagnostics_rate_hz'])
+                 'diagnostics_rate_hz', 'executor', 'realtime_priority'])
 # the sensor-fault detector (faults.*, with the controllers' model.* and valve epsilon) is
 # built once
 _READ_ONLY = ([n for n in SPEC if n.startswith(('twin.', 'faults.'))]

@@ -77,6 +77,14 @@ def _node_spec() -> dict[str, ParamSpec]:
                   'limit of the stiffness reference', 0.0, 1.0e6, lo_open=True),
         ParamSpec('diagnostics_rate_hz', 5.0, 'Hz', 'rate of the diagnostics messages',
                   0.1, 100.0, read_only=True),
+        ParamSpec('executor', 'events', '', 'the executor that spins the node: events '
+                  "(rclpy's EventsExecutor, callbacks dispatched in C++; less CPU per message) "
+                  'or single (SingleThreadedExecutor)', choices=('events', 'single'),
+                  read_only=True),
+        ParamSpec('realtime_priority', 50, '', 'SCHED_FIFO priority of the node process in '
+                  'real-time runs (not in lockstep), as ros2_control runs its loop; 0: normal '
+                  'scheduling.  Needs root, CAP_SYS_NICE or an rtprio limit; without, a warning '
+                  'and normal priority', 0, 98, read_only=True),
     ]
     out = {p.name: p for p in s}
     missing = set(out) - NODE_ONLY
