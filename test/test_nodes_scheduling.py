@@ -1,0 +1,119 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""The nodes' process settings: the executor and the real-time priority of run_node."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+from pam_actuator.core.params import ParameterError  # noqa: E402
+from pam_actuator.nodes.common import make_executor, set_realtime_priority  # noqa: E402
+
+_FIFO_CHILD = textwrap.dedent('''
+    import os, sys, threading
+    from pam_actuator.nodes.common import set_realtime_priority
+    if sys.argv[2] == 'drop':                  # an unprivileged user: no CAP_SYS_NICE, rtprio 0
+        os.setgid(65534)
+        os.setuid(65534)
+    seen = threading.Event()
+    started = threading.Event()
+    def before():
+        started.set()
+        seen.wait()
+    early = threading.Thread(target=before)
+    early.start()
+    started.wait()
+    why = set_realtime_priority(int(sys.argv[1]))
+    policies = {int(t): os.sched_getscheduler(int(t)) for t in os.listdir('/proc/self/task')}
+    later = []
+    t = threading.Thread(target=lambda: later.append(os.sched_getscheduler(0)))
+    t.start(); t.join()
+    seen.set(); early.join()
+    print(repr(why))
+    print(sorted(set(policies.values())), later, os.sched_getparam(0).sched_priority)
+''')
+
+
+def _child(priority: int, as_nobody: bool = False) -> list[str]:
+    done = subprocess.run([sys.executable, '-c', _FIFO_CHILD, str(priority),
+                           'drop' if as_nobody else 'keep'],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    return done.stdout.splitlines()
+
+
+def test_make_executor_refuses_an_unknown_kind():
+    with pytest.raises(ParameterError, match="executor = 'fast': must be one of events, single"):
+        make_executor('fast')
+
+
+def test_priority_zero_leaves_the_scheduling_alone():
+    before = os.sched_getscheduler(0)
+    assert set_realtime_priority(0) == ''
+    assert os.sched_getscheduler(0) == before
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason='SCHED_FIFO needs root or CAP_SYS_NICE here')
+def test_every_thread_runs_fifo_and_a_later_thread_inherits_it():
+    why, policies = _child(7)
+    assert why == "''"
+    fifo = os.SCHED_FIFO
+    assert policies == f'[{fifo}] [{fifo}] 7', policies
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason='needs root to become an unprivileged user')
+def test_without_the_right_the_reason_is_returned_and_nothing_changes():
+    why, policies = _child(7, as_nobody=True)
+    assert 'permission denied' in why and 'CAP_SYS_NICE' in why and 'ulimit -r' in why, why
+    normal = os.SCHED_OTHER
+    assert policies == f'[{normal}] [{normal}] 0', policies
+
+
+def _hardware_threads(tmp_path, lockstep: bool) -> tuple[set[int], str, int]:
+    """Start hardware_interface alone (twin), read its threads' policies once it spins, SIGINT."""
+    import signal
+    import time
+
+    from pam_actuator.commands.bringup import default_params_files
+    from pam_actuator.tools.suite import ros_args, start_child, stop_children
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(100 + os.getpid() % 20),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    argv = [os.path.join(os.path.dirname(sys.executable), 'hardware_interface'),
+            *ros_args(f'/sched_{os.getpid()}', 'hardware_interface', default_params_files(),
+                      {'lockstep': lockstep, 'lockstep_patience_s': 0.01})]
+    child = start_child('hardware_interface', argv, tmp_path, env=env)
+    try:
+        end = time.monotonic() + 60
+        while 'waiting for enable' not in child.log_path.read_text(errors='replace'):
+            assert child.poll() is None and time.monotonic() < end, child.log_tail(20)
+            time.sleep(0.1)
+        time.sleep(0.5)                                  # spinning under run_node by now
+        policies = {os.sched_getscheduler(int(t))
+                    for t in os.listdir(f'/proc/{child.pid}/task')}
+        child.process.send_signal(signal.SIGINT)
+        child.process.wait(timeout=30)
+    finally:
+        codes = stop_children([child])
+    return policies, child.log_path.read_text(errors='replace'), codes['hardware_interface']
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason='SCHED_FIFO needs root or CAP_SYS_NICE here')
+def test_a_real_time_node_runs_fifo_at_its_default_priority(tmp_path):
+    policies, log, code = _hardware_threads(tmp_path, lockstep=False)
+    assert policies == {os.SCHED_FIFO}, log
+    assert 'scheduling: SCHED_FIFO priority 50' in log
+    assert code == 0, log
+
+
+def test_a_lockstep_node_keeps_normal_scheduling(tmp_path):
+    policies, log, code = _hardware_threads(tmp_path, lockstep=True)
+    assert policies == {os.SCHED_OTHER}, log
+    assert 'SCHED_FIFO' not in log
+    assert code == 0, log
