@@ -23,4 +23,4 @@
     stiffness_slew_nm_per_rad_s: 500.0
     diagnostics_rate_hz: 5.0
     executor: 'events'
-    realtime_priority: 50
+    realtime_priority: 0

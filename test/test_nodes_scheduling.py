@@ -75,7 +75,7 @@ def test_without_the_right_the_reason_is_returned_and_nothing_changes():
     assert policies == f'[{normal}] [{normal}] 0', policies
 
 
-def _hardware_threads(tmp_path, lockstep: bool) -> tuple[set[int], str, int]:
+def _hardware_threads(tmp_path, lockstep: bool, **overrides) -> tuple[set[int], str, int]:
     """Start hardware_interface alone (twin), read its threads' policies once it spins, SIGINT."""
     import signal
     import time
@@ -87,7 +87,7 @@ def _hardware_threads(tmp_path, lockstep: bool) -> tuple[set[int], str, int]:
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     argv = [os.path.join(os.path.dirname(sys.executable), 'hardware_interface'),
             *ros_args(f'/sched_{os.getpid()}', 'hardware_interface', default_params_files(),
-                      {'lockstep': lockstep, 'lockstep_patience_s': 0.01})]
+                      {'lockstep': lockstep, 'lockstep_patience_s': 0.01, **overrides})]
     child = start_child('hardware_interface', argv, tmp_path, env=env)
     try:
         end = time.monotonic() + 60
@@ -105,15 +105,22 @@ def _hardware_threads(tmp_path, lockstep: bool) -> tuple[set[int], str, int]:
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason='SCHED_FIFO needs root or CAP_SYS_NICE here')
-def test_a_real_time_node_runs_fifo_at_its_default_priority(tmp_path):
-    policies, log, code = _hardware_threads(tmp_path, lockstep=False)
+def test_a_real_time_node_runs_fifo_at_the_priority_asked(tmp_path):
+    policies, log, code = _hardware_threads(tmp_path, lockstep=False, realtime_priority=30)
     assert policies == {os.SCHED_FIFO}, log
-    assert 'scheduling: SCHED_FIFO priority 50' in log
+    assert 'scheduling: SCHED_FIFO priority 30' in log
     assert code == 0, log
 
 
-def test_a_lockstep_node_keeps_normal_scheduling(tmp_path):
-    policies, log, code = _hardware_threads(tmp_path, lockstep=True)
+def test_by_default_a_real_time_node_keeps_normal_scheduling(tmp_path):
+    policies, log, code = _hardware_threads(tmp_path, lockstep=False)
+    assert policies == {os.SCHED_OTHER}, log
+    assert 'SCHED_FIFO' not in log
+    assert code == 0, log
+
+
+def test_a_lockstep_node_keeps_normal_scheduling_even_when_asked(tmp_path):
+    policies, log, code = _hardware_threads(tmp_path, lockstep=True, realtime_priority=30)
     assert policies == {os.SCHED_OTHER}, log
     assert 'SCHED_FIFO' not in log
     assert code == 0, log

@@ -18,10 +18,9 @@ read from the same clock (``CLOCK_REALTIME``, the ROS clock without sim time).
 * the floor: the same message pattern through bare rclpy relays (:mod:`.relay`), run at the
   same time as the suite, in its own namespace, and measured the same way.
 
-Scheduling: side by side (suite, floor, composition) every process runs at normal priority, so
-that none takes the CPU from the others; the suite alone and the joints phase run the nodes at
-their default real-time priority (``realtime_priority``), as a real-time bringup does, and this
-process at the same one meanwhile.
+Scheduling: every process at normal priority, except in the deadline phase with
+``--realtime-priority N``: then the suite's nodes (``realtime_priority``) and this process run
+under SCHED_FIFO at N.
 
 Children run in their own process groups (:mod:`pam_actuator.tools.suite`), in a ROS domain of
 their own on this host only, and are stopped (SIGINT, SIGTERM, SIGKILL) whatever happens.
@@ -67,39 +66,35 @@ def prepare_environment() -> dict:
 
 
 # -- children -------------------------------------------------------------------------------
-def _params_files(rate_hz: float, realtime: bool = False) -> list[str]:
-    """The parameter files bringup gives every node by default, then one with the rate.
+def _params_files(rate_hz: float, priority: int = 0) -> list[str]:
+    """The parameter files bringup gives every node by default, then one with the rate and
+    the ``realtime_priority``.
 
     The rate goes in a file of its own, last: a ``-p controller.rate_hz:=...`` after
-    ``--params-file config/nodes.yaml`` was seen not to override the file's 500 Hz.  Without
-    ``realtime`` that file also sets ``realtime_priority: 0``: normal scheduling, as the relays
-    and the composition have, since a suite at a real-time priority would take the CPU from
-    the floor it is compared with.
+    ``--params-file config/nodes.yaml`` was seen not to override the file's 500 Hz.
     """
     from ..commands import bringup
 
     files = [str(p) for p in bringup.default_params_files()]
-    tag = 'rt' if realtime else 'normal'
     path = (Path(tempfile.gettempdir())
-            / f'pam_actuator_bench_{float(rate_hz):g}hz_{tag}_{os.getpid()}.yaml')
-    path.write_text('/**:\n  ros__parameters:\n'
-                    + ('' if realtime else '    realtime_priority: 0\n')
-                    + f'    controller:\n      rate_hz: {float(rate_hz)!r}\n')
+            / f'pam_actuator_bench_{float(rate_hz):g}hz_rt{priority}_{os.getpid()}.yaml')
+    path.write_text(f'/**:\n  ros__parameters:\n    realtime_priority: {int(priority)}\n'
+                    f'    controller:\n      rate_hz: {float(rate_hz)!r}\n')
     return files + [str(path)]
 
 
 @contextmanager
-def _observer_scheduling(realtime: bool):
-    """While the suite runs at its real-time priority, this process (the observer, whose
-    middleware threads take the arrival timestamps) runs at the same one; normal after."""
+def _observer_scheduling(priority: int):
+    """While the suite runs at a real-time priority, this process (the observer, whose
+    middleware threads take the arrival timestamps) runs at the same one; normal after.
+    Yields why it could not (or '')."""
     from ..nodes.common import set_realtime_priority
-    from ..nodes.params import NODE_SPEC
 
-    why = set_realtime_priority(NODE_SPEC['realtime_priority'].default) if realtime else ''
+    why = set_realtime_priority(priority)
     try:
         yield why
     finally:
-        if realtime and not why:
+        if priority > 0 and not why:
             for tid in os.listdir('/proc/self/task'):
                 try:
                     os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
@@ -108,10 +103,10 @@ def _observer_scheduling(realtime: bool):
 
 
 def _suite_children(namespace: str, rate_hz: float,
-                    realtime: bool = False) -> list[tuple[str, list[str]]]:
+                    priority: int = 0) -> list[tuple[str, list[str]]]:
     from ..tools.suite import NODE_NAMES, find_executable, ros_args
 
-    files = _params_files(rate_hz, realtime)
+    files = _params_files(rate_hz, priority)
     rate: dict = {}
     out = [('hardware_interface', [find_executable('hardware_interface')] + ros_args(
         namespace, NODE_NAMES['hardware_interface'], files, dict(rate, auto_enable=True)))]
@@ -407,14 +402,16 @@ def side_by_side(duration_s: float, rate_hz: float = 1000.0, composed: bool = Tr
     return out
 
 
-def suite_alone(duration_s: float, rate_hz: float = 1000.0, realtime: bool = True) -> dict:
-    """One suite alone: deadline misses and CPU per node; ``realtime``: at the nodes' default
-    real-time priority (the bench process too), as a real-time bringup runs."""
+def suite_alone(duration_s: float, rate_hz: float = 1000.0, priority: int = 0) -> dict:
+    """One suite alone: deadline misses and CPU per node; ``priority`` > 0: the nodes (and this
+    process meanwhile) at that SCHED_FIFO priority, as ``realtime_priority`` runs them."""
     ns = '/bench_alone'
-    with _observer_scheduling(realtime) as why:
-        r = _run({ns: _suite_children(ns, rate_hz, realtime)}, {ns: rate_hz}, duration_s,
+    with _observer_scheduling(priority) as why:
+        r = _run({ns: _suite_children(ns, rate_hz, priority)}, {ns: rate_hz}, duration_s,
                  _log_dir())
-    out = {'errors': r['errors'], 'alone_realtime_priority': _priority_used(realtime, why)}
+    if why:
+        r['errors'].append(f'bench process: realtime priority {priority} not applied ({why})')
+    out = {'errors': r['errors'], 'alone_realtime_priority': priority}
     if ns in r:
         s = r[ns]
         out.update({'deadline_miss_fraction_1khz': s['deadline_miss_fraction'],
@@ -430,18 +427,18 @@ def suite_alone(duration_s: float, rate_hz: float = 1000.0, realtime: bool = Tru
 
 
 def max_joints(duration_s: float, rate_hz: float = 500.0, limit: int = 4,
-               miss_limit: float = 0.01, realtime: bool = True) -> dict:
-    """Suites in separate namespaces at once, 1, 2, ... until one misses more than 1 %
-    (``realtime``: at the nodes' default real-time priority, as in :func:`suite_alone`)."""
+               miss_limit: float = 0.01) -> dict:
+    """Suites in separate namespaces at once, 1, 2, ... until one misses more than 1 %.
+
+    At normal scheduling: more suites than the CPUs carry at a real-time priority would starve
+    the machine (seen: two processes at 95 % each under SCHED_FIFO, nothing else running).
+    """
     best = 0
     trials = []
     for k in range(1, limit + 1):
         names = [f'/bench_joint{i}' for i in range(1, k + 1)]
-        with _observer_scheduling(realtime) as why:
-            r = _run({ns: _suite_children(ns, rate_hz, realtime) for ns in names},
-                     {ns: rate_hz for ns in names}, duration_s, _log_dir())
-        if why:
-            r['errors'].append(f'bench process: real-time priority not applied ({why})')
+        r = _run({ns: _suite_children(ns, rate_hz) for ns in names},
+                 {ns: rate_hz for ns in names}, duration_s, _log_dir())
         misses = [r[ns]['deadline_miss_fraction'] if ns in r else 1.0 for ns in names]
         worst = max(misses)
         trials.append({'joints': k, 'worst_deadline_miss_fraction': worst,
@@ -450,14 +447,6 @@ def max_joints(duration_s: float, rate_hz: float = 500.0, limit: int = 4,
             break
         best = k
     return {'max_joints_500hz': best, 'max_joints_trials': trials}
-
-
-def _priority_used(realtime: bool, why: str) -> int | str:
-    from ..nodes.params import NODE_SPEC
-
-    if not realtime:
-        return 0
-    return why or NODE_SPEC['realtime_priority'].default
 
 
 def median_or_none(values: list) -> float | None:

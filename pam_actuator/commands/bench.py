@@ -23,6 +23,7 @@ import subprocess
 import sys
 import time
 
+from ..cli import UsageError
 from .common import check_writable, fmt, write_json
 
 PHASES = ('core', 'latency', 'deadline', 'joints', 'identify')
@@ -71,6 +72,9 @@ def add_parser(sub) -> None:
                    help='skip a phase (repeatable): ' + ', '.join(PHASES))
     p.add_argument('--only', action='append', default=[], choices=PHASES, metavar='PHASE',
                    help='run only these phases (repeatable)')
+    p.add_argument('--realtime-priority', type=int, default=0, metavar='N',
+                   help='deadline phase: run the suite (and the bench) under SCHED_FIFO at N '
+                   '(1-98, as the nodes\' realtime_priority does; default 0: normal)')
     p.set_defaults(run=run)
 
 
@@ -78,7 +82,7 @@ def _phase(name: str, text: str) -> None:
     print(f'[{time.strftime("%H:%M:%S")}] {name}: {text}', file=sys.stderr, flush=True)
 
 
-def run_phases(phases: tuple[str, ...], quick: bool) -> dict:
+def run_phases(phases: tuple[str, ...], quick: bool, priority: int = 0) -> dict:
     """Run the phases; returns every figure by key (missing phases leave their keys out)."""
     from ..bench.machine import describe_machine
 
@@ -111,8 +115,9 @@ def run_phases(phases: tuple[str, ...], quick: bool) -> dict:
         _errors(out, 'latency', r.pop('errors'))
         out.update(r)
     if 'deadline' in ros_phases:
-        _phase('deadline', f'one suite alone, 1 kHz, {d["deadline_s"]:g} s')
-        r = ros.suite_alone(d['deadline_s'])
+        _phase('deadline', f'one suite alone, 1 kHz, {d["deadline_s"]:g} s'
+               + (f', SCHED_FIFO {priority}' if priority else ''))
+        r = ros.suite_alone(d['deadline_s'], priority=priority)
         _errors(out, 'deadline', r.pop('errors'))
         out.update(r)
     if 'joints' in ros_phases:
@@ -175,9 +180,12 @@ def print_table(res: dict) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the chosen phases, print the table, write the JSON."""
     check_writable(args.json, '--json')
+    if not 0 <= args.realtime_priority <= 98:
+        raise UsageError(f'--realtime-priority {args.realtime_priority}: must be an integer in '
+                         '[0, 98] (0: normal scheduling)')
     phases = tuple(p for p in PHASES if (not args.only or p in args.only)
                    and p not in args.skip)
-    res = run_phases(phases, args.quick)
+    res = run_phases(phases, args.quick, args.realtime_priority)
     print_table(res)
     if args.json:
         write_json(args.json, res)

@@ -81,10 +81,11 @@ def _node_spec() -> dict[str, ParamSpec]:
                   "(rclpy's EventsExecutor, callbacks dispatched in C++; less CPU per message) "
                   'or single (SingleThreadedExecutor)', choices=('events', 'single'),
                   read_only=True),
-        ParamSpec('realtime_priority', 50, '', 'SCHED_FIFO priority of the node process in '
-                  'real-time runs (not in lockstep), as ros2_control runs its loop; 0: normal '
-                  'scheduling.  Needs root, CAP_SYS_NICE or an rtprio limit; without, a warning '
-                  'and normal priority', 0, 98, read_only=True),
+        ParamSpec('realtime_priority', 0, '', 'SCHED_FIFO priority (1-98) of the node process '
+                  'in real-time runs (never in lockstep); 0: normal scheduling.  Opt in only '
+                  'where the suite fits the CPUs: an overloaded real-time process starves '
+                  'everything else.  Needs root, CAP_SYS_NICE or an rtprio limit; without, a '
+                  'warning and normal priority', 0, 98, read_only=True),
     ]
     out = {p.name: p for p in s}
     missing = set(out) - NODE_ONLY
