@@ -350,7 +350,11 @@ def _run(groups: dict[str, list[tuple[str, list[str]]]], rates: dict[str, float]
         return result
     finally:
         codes = stop_children([c for _, c in children], sigint_wait_s=5.0, sigterm_wait_s=3.0)
-        if result['errors'] or any(code != 0 for code in codes.values()):
+        failed = {name: code for name, code in codes.items() if code != 0}
+        if failed:
+            result['errors'].append('exit codes after the stop: ' + ', '.join(
+                f'{name} {code}' for name, code in sorted(failed.items())))
+        if result['errors']:
             result['errors'].append(f'children\'s logs kept in {log_dir}')
         else:
             shutil.rmtree(log_dir, ignore_errors=True)
