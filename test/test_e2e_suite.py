@@ -1,6 +1,6 @@
 # Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
-"""End to end: `pam-actuator bringup` starts the suite as separate processes on the twin in
-lockstep, plays a short torque & stiffness profile, records it; the tracking read from the bag
+"""End to end: `pam-actuator bringup` starts the suite as separate processes (and, with
+``--composed``, as one process) on the twin in lockstep, plays a short torque & stiffness profile, records it; the tracking read from the bag
 is compared with the offline loop (`core.experiment.run_scenario`) for the same scenario and
 settings, and every process must have exited with code 0 and left nothing behind.
 """
@@ -63,20 +63,23 @@ def ros_env():
     return env
 
 
-def test_suite_in_lockstep_tracks_as_offline_and_stops_cleanly(tmp_path, ros_env):
+@pytest.mark.parametrize('composed', [False, True], ids=['processes', 'composed'])
+def test_suite_in_lockstep_tracks_as_offline_and_stops_cleanly(tmp_path, ros_env, composed):
     scenario_file = tmp_path / 'e2e_fig7.yaml'
     scenario_file.write_text(PROFILE)
     bag, metrics_file = tmp_path / 'bag', tmp_path / 'metrics.json'
     argv = [PAM, 'bringup', '--scenario', str(scenario_file), '--lockstep',
             '--set', f'controller.rate_hz={RATE_HZ}', '--namespace', '/e2e',
             '--record', str(bag), '--json', str(metrics_file), '--log-dir', str(tmp_path / 'logs')]
-    done = subprocess.run(argv, capture_output=True, text=True, timeout=300, env=ros_env)
+    children = ('composition', 'recorder') if composed else CHILDREN
+    done = subprocess.run(argv + (['--composed'] if composed else []), capture_output=True,
+                          text=True, timeout=300, env=ros_env)
     assert done.returncode == 0, done.stdout + done.stderr
-    for name in CHILDREN:
+    for name in children:
         assert f'{name} exited with code 0' in done.stdout, done.stdout
     # one process group per child, and none of them is left
     pids = _pids(done.stdout)
-    assert set(pids) == set(CHILDREN)
+    assert set(pids) == set(children)
     assert not [name for name, pid in pids.items() if _group_alive(pid)]
     assert (bag / 'metadata.yaml').is_file()
 

@@ -92,6 +92,43 @@ def test_overrides_win_over_every_params_file():
     assert values == {'controller.rate_hz': 250.0, 'controller.type': 'pid'}
 
 
+def test_composed_args_give_each_node_its_own_section_and_remaps():
+    # the one-process composition: every node reads the same --ros-args; the overrides of one
+    # node (and a remap by node name) must reach that node only
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    from pam_actuator.tools.suite import composed_args
+
+    argv = composed_args('/knee', [str(p) for p in default_params_files()],
+                         {'hardware_interface': {'lockstep': True, 'controller.rate_hz': 250.0},
+                          'force_controller_a': {'muscle': 'a'},
+                          'force_controller_b': {'muscle': 'b'}, 'allocator': {}},
+                         {'allocator:force_references': 'lockstep/upstream'})
+    assert '__node' not in ' '.join(argv)
+    context = Context()
+    rclpy.init(context=context, args=['composition'] + argv)
+    try:
+        seen = {}
+        for name in ('hardware_interface', 'force_controller_a', 'force_controller_b',
+                     'allocator'):
+            node = Node(name, context=context)
+            o = node._parameter_overrides
+            seen[name] = (node.get_namespace(),
+                          o['muscle'].value if 'muscle' in o else None,
+                          o['lockstep'].value, o['controller.rate_hz'].value,
+                          node.resolve_topic_name('force_references'))
+            node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    assert seen == {
+        'hardware_interface': ('/knee', None, True, 250.0, '/knee/force_references'),
+        'force_controller_a': ('/knee', 'a', False, 500.0, '/knee/force_references'),
+        'force_controller_b': ('/knee', 'b', False, 500.0, '/knee/force_references'),
+        'allocator': ('/knee', None, False, 500.0, '/knee/lockstep/upstream')}
+
+
 def _alive(pid: int) -> bool:
     try:
         os.killpg(pid, 0)

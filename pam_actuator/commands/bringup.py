@@ -76,6 +76,9 @@ def add_parser(sub) -> None:
     p.add_argument('--lockstep', action='store_true',
                    help='lockstep mode: the twin steps once per answered sample, on /clock, '
                    'and the setpoints of each sample are sent before it exists (reproducible)')
+    p.add_argument('--composed', action='store_true',
+                   help='the four nodes in one process on one executor (lower latency; one '
+                   'crash takes the whole joint)')
     p.add_argument('--controller', choices=CONTROLLER_TYPES, default=None,
                    help='force controller type (default: passivity, or controller.type)')
     p.add_argument('--plot', metavar='FILE.png', help='after the run, plot the recording')
@@ -159,6 +162,7 @@ class _Plan:
         self.duration_s = args.duration if args.duration is not None else (
             self.scenario.duration_s if self.scenario else None)
         self.lockstep = bool(args.lockstep)
+        self.composed = bool(args.composed)
         self.driver = _driver_of(self.params_files, self.overrides)
         if self.lockstep and self.driver != 'twin':
             raise UsageError(f'--lockstep: needs the twin driver (driver = {self.driver!r})')
@@ -198,6 +202,8 @@ class _Plan:
                 # /clock is absolute: each lockstep joint gets its own, or two would mix
                 clock = {'/clock': f'{self.namespace}/clock'}
         exe = self.executables
+        if self.composed:
+            return self._composed(hardware, others, clock) + self._recorder()
         out = [('hardware_interface', [exe['hardware_interface']] + ros_args(
             self.namespace, NODE_NAMES['hardware_interface'], self.params_files, hardware,
             clock))]
@@ -212,11 +218,31 @@ class _Plan:
             else None
         out.append(('allocator', [exe['allocator']] + ros_args(
             self.namespace, NODE_NAMES['allocator'], self.params_files, others, remaps)))
-        if self.record_dir is not None:
-            out.append(('recorder', [exe['pam-actuator'], 'record', str(self.record_dir),
-                                     '--namespace', self.namespace]
-                        + (['--overwrite'] if self.overwrite else [])))
-        return out
+        return out + self._recorder()
+
+    def _composed(self, hardware: dict, others: dict,
+                  clock: dict[str, str]) -> list[tuple[str, list[str]]]:
+        """The one-process composition of the four nodes (``--composed``)."""
+        from .. import topics
+        from ..tools.player import RELAY_UPSTREAM
+        from ..tools.suite import NODE_NAMES, composed_args
+
+        remaps = dict(clock)
+        if self.lockstep:
+            remaps[f'{NODE_NAMES["allocator"]}:{topics.FORCE_REFERENCES}'] = RELAY_UPSTREAM
+        parameters = {NODE_NAMES['hardware_interface']: hardware,
+                      NODE_NAMES['force_controller_a']: dict(others, muscle='a'),
+                      NODE_NAMES['force_controller_b']: dict(others, muscle='b'),
+                      NODE_NAMES['allocator']: others}
+        return [('composition', [sys.executable, '-m', 'pam_actuator.nodes.composition']
+                 + composed_args(self.namespace, self.params_files, parameters, remaps))]
+
+    def _recorder(self) -> list[tuple[str, list[str]]]:
+        if self.record_dir is None:
+            return []
+        return [('recorder', [self.executables['pam-actuator'], 'record', str(self.record_dir),
+                              '--namespace', self.namespace]
+                 + (['--overwrite'] if self.overwrite else []))]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -244,7 +270,7 @@ def run(args: argparse.Namespace) -> int:
         print(f'pam-actuator bringup: {outcome["error"]}', file=sys.stderr)
         return 1
     if outcome.get('fault'):
-        hardware = next(c for c in children if c.name == 'hardware_interface')
+        hardware = next(c for c in children if c.name in ('hardware_interface', 'composition'))
         try:
             lines = Path(hardware.log_path).read_text(errors='replace').splitlines()
         except OSError:

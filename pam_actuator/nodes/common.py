@@ -25,7 +25,7 @@ from ..core.params import ParameterError
 
 __all__ = ['qos_sample', 'qos_latched', 'qos_command', 'qos_diagnostics', 'stamp_ns',
            'to_time_msg', 'all_finite', 'Throttle', 'status', 'make_executor',
-           'set_realtime_priority', 'run_node']
+           'set_realtime_priority', 'run_node', 'run_nodes']
 
 
 def _qos(depth: int, latched: bool):
@@ -254,6 +254,16 @@ def run_node(prog: str, factory: Callable[..., Any], argv: list[str] | None = No
     SIGTERM and an external shutdown end with exit code 0, after the node's ``close()`` (the
     hardware interface writes its safe command there).
     """
+    return run_nodes(prog, lambda args: [factory(args)], argv)
+
+
+def run_nodes(prog: str, factory: Callable[..., list], argv: list[str] | None = None) -> int:
+    """:func:`run_node` for several nodes in one process, on one executor.
+
+    ``factory(args)`` returns the nodes; the first one's ``executor`` and
+    ``realtime_priority`` apply to the process, and the nodes are closed in reverse order, so
+    that the first (the hardware interface) writes its safe command last.
+    """
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
@@ -266,16 +276,18 @@ def run_node(prog: str, factory: Callable[..., Any], argv: list[str] | None = No
         print(f'{prog}: error: {e}', file=sys.stderr)
         return 2
     rclpy.init(args=args)
-    node = None
+    nodes: list = []
     code = 0
     try:
-        node = factory(args)
-        kind = (node.get_parameter('executor').value if node.has_parameter('executor')
+        nodes.extend(factory(args))
+        first = nodes[0]
+        kind = (first.get_parameter('executor').value if first.has_parameter('executor')
                 else 'single')
-        executor = make_executor(kind, node.context)
-        executor.add_node(node)
-        _process_settings(node)
-        spin_until_shutdown(executor, node.context)
+        executor = make_executor(kind, first.context)
+        for node in nodes:
+            executor.add_node(node)
+        _process_settings(first)
+        spin_until_shutdown(executor, first.context)
     except ParameterError as e:
         print(f'{prog}: error: {e}', file=sys.stderr)
         code = 2
@@ -290,7 +302,7 @@ def run_node(prog: str, factory: Callable[..., Any], argv: list[str] | None = No
             raise
         code = 0
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             close = getattr(node, 'close', None)
             if close is not None:
                 close()

@@ -74,24 +74,52 @@ def ros_args(namespace: str, node_name: str, params_files: Sequence[str | Path],
     return argv
 
 
+def composed_args(namespace: str, params_files: Sequence[str | Path],
+                  parameters: Mapping[str, Mapping[str, Any]],
+                  remaps: Mapping[str, str] | None = None) -> list[str]:
+    """``--ros-args`` of the one-process composition (:mod:`pam_actuator.nodes.composition`).
+
+    ``parameters`` maps a node name to its overrides, written as one params file with a
+    section per node (``/**/<node>``), last; ``remaps`` are global (``/clock``) or by node
+    (``allocator:force_references``).  No ``__node`` remap: it would rename all four.
+    """
+    argv = ['--ros-args', '-r', f'__ns:={namespace}']
+    for source, target in (remaps or {}).items():
+        argv += ['-r', f'{source}:={target}']
+    for path in params_files:
+        argv += ['--params-file', str(path)]
+    sections = {f'/**/{node}': values for node, values in parameters.items() if values}
+    if sections:
+        argv += ['--params-file', str(_params_file(sections))]
+    return argv
+
+
 def overrides_file(parameters: Mapping[str, Any]) -> Path:
     """Write ``parameters`` (dotted names) as a nested ``/**`` params file; removed at exit."""
+    return _params_file({'/**': parameters})
+
+
+def _params_file(sections: Mapping[str, Mapping[str, Any]]) -> Path:
+    """A params file of ``{node pattern: {dotted name: value}}``, nested; removed at exit."""
     import atexit
     import os
     import tempfile
 
     import yaml
 
-    tree: dict[str, Any] = {}
-    for name, value in parameters.items():
-        node = tree
-        *parents, leaf = name.split('.')
-        for part in parents:
-            node = node.setdefault(part, {})
-        node[leaf] = float(value) if isinstance(value, float) else value
+    doc: dict[str, Any] = {}
+    for pattern, parameters in sections.items():
+        tree: dict[str, Any] = {}
+        for name, value in parameters.items():
+            node = tree
+            *parents, leaf = name.split('.')
+            for part in parents:
+                node = node.setdefault(part, {})
+            node[leaf] = float(value) if isinstance(value, float) else value
+        doc[pattern] = {'ros__parameters': tree}
     fd, path = tempfile.mkstemp(prefix='pam_actuator_overrides_', suffix='.yaml')
     with os.fdopen(fd, 'w') as f:
-        yaml.safe_dump({'/**': {'ros__parameters': tree}}, f, sort_keys=True)
+        yaml.safe_dump(doc, f, sort_keys=True)
     atexit.register(lambda: Path(path).unlink(missing_ok=True))
     return Path(path)
 
