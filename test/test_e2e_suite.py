@@ -1,8 +1,9 @@
 # Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
 """End to end: `pam-actuator bringup` starts the suite as separate processes (and, with
-``--composed``, as one process) on the twin in lockstep, plays a short torque & stiffness profile, records it; the tracking read from the bag
-is compared with the offline loop (`core.experiment.run_scenario`) for the same scenario and
-settings, and every process must have exited with code 0 and left nothing behind.
+``--composed``, as one process) on the twin in lockstep, plays a short torque & stiffness
+profile, records it; the tracking read from the bag is compared with the offline loop
+(`core.experiment.run_scenario`) for the same scenario and settings, and every process must
+have exited with code 0 and left nothing behind.
 """
 
 from __future__ import annotations

@@ -120,10 +120,11 @@ def _suite_children(namespace: str, rate_hz: float,
 
 
 def _composed_children(namespace: str, rate_hz: float) -> list[tuple[str, list[str]]]:
-    argv = [sys.executable, '-m', 'pam_actuator.bench.composed', '--ros-args',
-            '-r', f'__ns:={namespace}']
-    for path in _params_files(rate_hz):
-        argv += ['--params-file', path]
+    """The one-process composition ``bringup --composed`` runs, enabled by itself."""
+    from ..tools.suite import composed_args
+
+    argv = [sys.executable, '-m', 'pam_actuator.nodes.composition'] + composed_args(
+        namespace, _params_files(rate_hz), {'hardware_interface': {'auto_enable': True}})
     return [('composed', argv)]
 
 

@@ -231,8 +231,8 @@ class _Plan:
         if self.lockstep:
             remaps[f'{NODE_NAMES["allocator"]}:{topics.FORCE_REFERENCES}'] = RELAY_UPSTREAM
         parameters = {NODE_NAMES['hardware_interface']: hardware,
-                      NODE_NAMES['force_controller_a']: dict(others, muscle='a'),
-                      NODE_NAMES['force_controller_b']: dict(others, muscle='b'),
+                      NODE_NAMES['force_controller_a']: others,
+                      NODE_NAMES['force_controller_b']: others,
                       NODE_NAMES['allocator']: others}
         return [('composition', [sys.executable, '-m', 'pam_actuator.nodes.composition']
                  + composed_args(self.namespace, self.params_files, parameters, remaps))]

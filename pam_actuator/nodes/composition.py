@@ -33,8 +33,14 @@ def _nodes(args: list[str]) -> list:
     from .force_controller import ForceControllerNode
     from .hardware_interface import HardwareInterface
 
-    return [HardwareInterface(), ForceControllerNode('force_controller_a'),
-            ForceControllerNode('force_controller_b'), AllocatorNode()]
+    from rclpy.parameter import Parameter
+
+    # the node name says the muscle: constructor overrides win over the params files
+    return [HardwareInterface(),
+            *(ForceControllerNode(f'force_controller_{m}',
+                                  parameter_overrides=[Parameter('muscle', value=m)])
+              for m in 'ab'),
+            AllocatorNode()]
 
 
 def main(argv: list[str] | None = None) -> int:
