@@ -247,6 +247,7 @@ class _Plan:
 
 def run(args: argparse.Namespace) -> int:
     """Bring the suite up, play, record, stop, analyse."""
+    from ..cli import UsageError
     from ..tools.suite import run_children
 
     plan = _Plan(args)
@@ -264,8 +265,15 @@ def run(args: argparse.Namespace) -> int:
 
             settle = plan.scenario.settle_s if plan.scenario else DEFAULT_SETTLE_S
             end = plan.duration_s
-            metrics = analyse(plan.record_dir, settle, end, plan.namespace, plan.plot,
-                              plan.json, extra=_run_info(plan))
+            try:
+                metrics = analyse(plan.record_dir, settle, end, plan.namespace, plan.plot,
+                                  plan.json, extra=_run_info(plan))
+            except UsageError as e:
+                if not (outcome.get('fault') or outcome.get('error')):
+                    raise
+                # a fault right after enable leaves a bag too short to analyse: the fault is
+                # the news, reported below
+                print(f'pam-actuator bringup: no metrics: {e}', file=sys.stderr)
     if outcome.get('error'):
         print(f'pam-actuator bringup: {outcome["error"]}', file=sys.stderr)
         return 1
