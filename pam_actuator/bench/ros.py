@@ -121,11 +121,7 @@ def _suite_children(namespace: str, rate_hz: float,
 
 def _composed_children(namespace: str, rate_hz: float) -> list[tuple[str, list[str]]]:
     """The one-process composition ``bringup --composed`` runs, enabled by itself."""
-    from ..tools.suite import composed_args
-
-    argv = [sys.executable, '-m', 'pam_actuator.nodes.composition'] + composed_args(
-        namespace, _params_files(rate_hz), {'hardware_interface': {'auto_enable': True}})
-    return [('composed', argv)]
+    return _joint_children(namespace, rate_hz, composed=True)
 
 
 def _floor_children(namespace: str, rate_hz: float) -> list[tuple[str, list[str]]]:
@@ -407,33 +403,49 @@ def side_by_side(duration_s: float, rate_hz: float = 1000.0, composed: bool = Tr
     return out
 
 
-def suite_alone(duration_s: float, rate_hz: float = 1000.0, priority: int = 0) -> dict:
+def _joint_children(namespace: str, rate_hz: float, priority: int = 0,
+                    composed: bool = False) -> list[tuple[str, list[str]]]:
+    if composed:
+        from ..tools.suite import composed_args
+
+        argv = [sys.executable, '-m', 'pam_actuator.nodes.composition'] + composed_args(
+            namespace, _params_files(rate_hz, priority),
+            {'hardware_interface': {'auto_enable': True}})
+        return [('composed', argv)]
+    return _suite_children(namespace, rate_hz, priority)
+
+
+def suite_alone(duration_s: float, rate_hz: float = 1000.0, priority: int = 0,
+                composed: bool = False) -> dict:
     """One suite alone: deadline misses and CPU per node; ``priority`` > 0: the nodes (and this
-    process meanwhile) at that SCHED_FIFO priority, as ``realtime_priority`` runs them."""
+    process meanwhile) at that SCHED_FIFO priority, as ``realtime_priority`` runs them;
+    ``composed``: the one-process composition, its keys prefixed ``composed_``."""
     ns = '/bench_alone'
     with _observer_scheduling(priority) as why:
-        r = _run({ns: _suite_children(ns, rate_hz, priority)}, {ns: rate_hz}, duration_s,
-                 _log_dir())
+        r = _run({ns: _joint_children(ns, rate_hz, priority, composed)}, {ns: rate_hz},
+                 duration_s, _log_dir())
     if why:
         r['errors'].append(f'bench process: realtime priority {priority} not applied ({why})')
-    out = {'errors': r['errors'], 'alone_realtime_priority': priority}
+    pre = 'composed_' if composed else ''
+    out = {'errors': r['errors'], f'{pre}alone_realtime_priority': priority}
     if ns in r:
         s = r[ns]
-        out.update({'deadline_miss_fraction_1khz': s['deadline_miss_fraction'],
-                    'cpu_percent_per_node': s['cpu_percent'],
-                    'alone_loop_latency_p50_us': s['latency_p50_us'],
-                    'alone_loop_latency_p99_us': s['latency_p99_us'],
-                    'alone_periods': s['periods'],
-                    'alone_samples': s['samples'],
-                    'alone_tick_rate_hz': s['tick_rate_hz'],
-                    'alone_samples_answered': s['samples_answered'],
-                    'alone_hardware_states_seen': s['hardware_states']})
+        out.update({f'{pre}deadline_miss_fraction_1khz': s['deadline_miss_fraction'],
+                    f'{pre}cpu_percent_per_node': s['cpu_percent'],
+                    f'{pre}alone_loop_latency_p50_us': s['latency_p50_us'],
+                    f'{pre}alone_loop_latency_p99_us': s['latency_p99_us'],
+                    f'{pre}alone_periods': s['periods'],
+                    f'{pre}alone_samples': s['samples'],
+                    f'{pre}alone_tick_rate_hz': s['tick_rate_hz'],
+                    f'{pre}alone_samples_answered': s['samples_answered'],
+                    f'{pre}alone_hardware_states_seen': s['hardware_states']})
     return out
 
 
 def max_joints(duration_s: float, rate_hz: float = 500.0, limit: int = 4,
-               miss_limit: float = 0.01) -> dict:
-    """Suites in separate namespaces at once, 1, 2, ... until one misses more than 1 %.
+               miss_limit: float = 0.01, composed: bool = False) -> dict:
+    """Suites in separate namespaces at once, 1, 2, ... until one misses more than 1 %
+    (``composed``: one-process compositions, keys prefixed ``composed_``).
 
     At normal scheduling: more suites than the CPUs carry at a real-time priority would starve
     the machine (seen: two processes at 95 % each under SCHED_FIFO, nothing else running).
@@ -442,7 +454,7 @@ def max_joints(duration_s: float, rate_hz: float = 500.0, limit: int = 4,
     trials = []
     for k in range(1, limit + 1):
         names = [f'/bench_joint{i}' for i in range(1, k + 1)]
-        r = _run({ns: _suite_children(ns, rate_hz) for ns in names},
+        r = _run({ns: _joint_children(ns, rate_hz, composed=composed) for ns in names},
                  {ns: rate_hz for ns in names}, duration_s, _log_dir())
         misses = [r[ns]['deadline_miss_fraction'] if ns in r else 1.0 for ns in names]
         worst = max(misses)
@@ -451,7 +463,8 @@ def max_joints(duration_s: float, rate_hz: float = 500.0, limit: int = 4,
         if worst > miss_limit or r['errors']:
             break
         best = k
-    return {'max_joints_500hz': best, 'max_joints_trials': trials}
+    pre = 'composed_' if composed else ''
+    return {f'{pre}max_joints_500hz': best, f'{pre}max_joints_trials': trials}
 
 
 def median_or_none(values: list) -> float | None:

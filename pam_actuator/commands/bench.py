@@ -46,8 +46,11 @@ TARGETS = (
     ('floor_deadline_miss_fraction', '-', None),
     ('composed_deadline_miss_fraction', '-', None),
     ('deadline_miss_fraction_1khz', '<= 0.01', lambda v: v <= 0.01),
+    ('composed_deadline_miss_fraction_1khz', '-', None),
     ('cpu_percent_per_node', 'reported', None),
+    ('composed_cpu_percent_per_node', '-', None),
     ('max_joints_500hz', '>= 2', lambda v: v >= 2),
+    ('composed_max_joints_500hz', '-', None),
     ('identify_fit_s', '<= 10', lambda v: v <= 10.0),
 )
 
@@ -120,10 +123,17 @@ def run_phases(phases: tuple[str, ...], quick: bool, priority: int = 0) -> dict:
         r = ros.suite_alone(d['deadline_s'], priority=priority)
         _errors(out, 'deadline', r.pop('errors'))
         out.update(r)
+        _phase('deadline', f'one composition (bringup --composed) alone, 1 kHz, '
+               f'{d["deadline_s"]:g} s' + (f', SCHED_FIFO {priority}' if priority else ''))
+        r = ros.suite_alone(d['deadline_s'], priority=priority, composed=True)
+        _errors(out, 'deadline', r.pop('errors'))
+        out.update(r)
     if 'joints' in ros_phases:
-        _phase('joints', f'suites at 500 Hz, {d["joints_s"]:g} s each, up to '
-               f'{d["joints_limit"]}')
-        out.update(ros.max_joints(d['joints_s'], limit=d['joints_limit']))
+        for composed in (False, True):
+            _phase('joints', f'{"compositions" if composed else "suites"} at 500 Hz, '
+                   f'{d["joints_s"]:g} s each, up to {d["joints_limit"]}')
+            out.update(ros.max_joints(d['joints_s'], limit=d['joints_limit'],
+                                      composed=composed))
     if 'identify' in phases:
         _phase('identify', f'fit of {d["identify_s"]:g} s of 1 kHz data, one BLAS thread')
         out.update(_identify(out, d['identify_s'], d['identify_repeat']))
@@ -133,7 +143,8 @@ def run_phases(phases: tuple[str, ...], quick: bool, priority: int = 0) -> dict:
 
 def _errors(out: dict, phase: str, errors: list) -> None:
     if errors:
-        out['errors'][phase] = '; '.join(errors)
+        before = out['errors'].get(phase)
+        out['errors'][phase] = '; '.join(([before] if before else []) + list(errors))
 
 
 def _identify(out: dict, duration_s: float, repeat: int) -> dict:
