@@ -100,3 +100,22 @@ def test_latency_phase_runs_the_suite_and_the_floor(tmp_path):
                                  and value > 0), (key, value)
     assert isinstance(res['loop_latency_p50_us'], float) and res['loop_latency_p50_us'] > 0
     assert res['ros']['ros_domain_id'] == int(env['ROS_DOMAIN_ID'])
+
+
+def test_deadline_and_joints_phases_measure_processes_and_composition(tmp_path):
+    pytest.importorskip('rclpy')
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(100 + os.getpid() % 20)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    res = _bench(tmp_path, '--only', 'deadline', '--only', 'joints', env=env)
+    assert res['errors'] == {}, res['errors']
+    for pre, nodes in (('', {'hardware_interface', 'force_controller_a', 'force_controller_b',
+                             'allocator'}), ('composed_', {'composed'})):
+        miss = res[f'{pre}deadline_miss_fraction_1khz']
+        assert isinstance(miss, float) and 0.0 <= miss <= 1.0, (pre, miss)
+        assert set(res[f'{pre}cpu_percent_per_node']) == nodes
+        assert all(v > 0 for v in res[f'{pre}cpu_percent_per_node'].values())
+        assert res[f'{pre}alone_samples'] > 0
+        trials = res[f'{pre}max_joints_trials']
+        assert trials and trials[0]['joints'] == 1
+        assert res[f'{pre}max_joints_500hz'] in (0, 1)
