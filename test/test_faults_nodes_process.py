@@ -156,6 +156,7 @@ class Suite:
         hw = dict(common, lockstep=True, auto_enable=True, lockstep_patience_s=PATIENCE_S,
                   **{'faults.twin_write_log': str(self.log)})
         hw.update(hardware)
+        self.auto_enable = hw['auto_enable']
         # a loaded machine answers late in sim time; the controllers' own staleness check is
         # not under test here
         others = dict(common, use_sim_time=True)
@@ -177,17 +178,22 @@ class Suite:
                                           self.env)
 
     def wait_enabled(self, timeout_s: float = 90.0, ask_after_s: float = 10.0) -> None:
-        """auto_enable, or else (see the report on lockstep start-up) the enable service."""
+        """auto_enable, or else (see the report on lockstep start-up) the enable service.
+
+        Without auto_enable the service is asked as soon as the observer has the hardware's
+        state, so the observer is matched before the motion starts and sees every state after.
+        """
         obs = self.observer
         start = time.monotonic()
-        next_ask = start + ask_after_s
+        next_ask = start + (ask_after_s if self.auto_enable else 0.0)
         while obs.state != 'enabled':
             for c in self.children.values():
                 assert c.poll() is None, f'{c.name} exited early:\n{c.log_tail(20)}'
             assert time.monotonic() - start < timeout_s, (
                 f'not enabled after {timeout_s} s: state {obs.state}, twin time '
                 f'{obs.sample_time_s} s\n{self.logs()}')
-            if time.monotonic() > next_ask and obs.enable.service_is_ready():
+            if (time.monotonic() > next_ask and obs.state is not None
+                    and obs.enable.service_is_ready()):
                 obs.call_enable(True)
                 next_ask = time.monotonic() + 0.2
             obs.spin(0.02)
@@ -387,7 +393,9 @@ def test_each_injected_sensor_fault_is_detected_in_time_vents_then_sigint(suite_
     offsets = [round((FIRST_S + i * EVERY_S) / DT_S) * DT_S for i in range(len(SENSOR_FAULTS))]
     schedule = '; '.join(f'{f}@+{t:.3f}..{t + LASTS_S:.3f}'
                          for (f, _), t in zip(SENSOR_FAULTS, offsets))
-    suite = suite_factory(**{'faults.inject': schedule})
+    # enabled by the test, not auto_enable: the first fault comes 0.6 s of twin time after
+    # the enable, and an observer that matched the state topic after that saw only 'fault'
+    suite = suite_factory(auto_enable=False, **{'faults.inject': schedule})
     obs = suite.observer
     config = DetectorConfig.from_settings(Settings({'controller.rate_hz': RATE_HZ}))
     seen = []
