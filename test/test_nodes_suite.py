@@ -9,6 +9,7 @@ setpoints and listens to what a user would see.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import random
@@ -31,10 +32,12 @@ from pam_actuator.core.metrics import tracking  # noqa: E402
 from pam_actuator.core.params import Settings  # noqa: E402
 from pam_actuator.core.scenarios import Reference, Scenario  # noqa: E402
 from pam_actuator.nodes.allocator import AllocatorNode  # noqa: E402
-from pam_actuator.nodes.common import (qos_command, qos_latched, qos_sample,  # noqa: E402
-                                       stamp_ns, to_time_msg)
+from pam_actuator.nodes.common import (make_executor, qos_command, qos_latched,  # noqa: E402
+                                       qos_sample, stamp_ns, to_time_msg)
 from pam_actuator.nodes.force_controller import ForceControllerNode  # noqa: E402
 from pam_actuator.nodes.hardware_interface import HardwareInterface  # noqa: E402
+from pam_actuator.nodes.local import LocalBus  # noqa: E402
+from pam_actuator.tools.player import RELAY_UPSTREAM, LockstepRelay  # noqa: E402
 
 RATE_HZ = 500.0
 DT_S = 1.0 / RATE_HZ
@@ -53,24 +56,52 @@ def context():
     rclpy.try_shutdown(context=ctx)
 
 
+class _Draining:
+    """An executor that delivers a :class:`LocalBus`'s queue after each callback, as
+    ``run_nodes`` spins the composition."""
+
+    def __init__(self, executor, bus: LocalBus) -> None:
+        self._executor, self._bus = executor, bus
+
+    def spin_once(self, timeout_sec: float | None = None) -> None:
+        self._executor.spin_once(timeout_sec=0.0 if self._bus.queue else timeout_sec)
+        self._bus.drain()
+
+    def __getattr__(self, name: str):
+        return getattr(self._executor, name)
+
+
 class Suite:
-    """One joint's three nodes and a user node, in namespace ``ns``."""
+    """One joint's three nodes and a user node, in namespace ``ns``; ``local``: the nodes'
+    topics between them delivered in the process, as ``bringup --composed`` runs them, and
+    the allocator's references relayed by the user node as ``bringup --lockstep`` does (in
+    the process the loop would otherwise run on before the user's setpoint came)."""
 
     def __init__(self, ctx, executor, ns: str, patience_s: float = 2.0,
-                 rate_hz: float = RATE_HZ) -> None:
+                 rate_hz: float = RATE_HZ, local: bool = False) -> None:
         self.ns = ns
         self.dt_s = 1.0 / rate_hz
         common = ['--ros-args', '-r', f'/clock:={ns}/clock',
                   '-p', f'controller.rate_hz:={rate_hz}']
         sim = ['-p', 'use_sim_time:=true']
-        self.hw = HardwareInterface(context=ctx, namespace=ns, cli_args=common + [
-            '-p', 'lockstep:=true', '-p', 'auto_enable:=true',
-            '-p', f'lockstep_patience_s:={patience_s}'])
-        self.al = AllocatorNode(context=ctx, namespace=ns, cli_args=common + sim)
-        self.fc = {m: ForceControllerNode(f'force_controller_{m}', context=ctx, namespace=ns,
-                                          cli_args=common + sim + ['-p', f'muscle:={m}'])
-                   for m in 'ab'}
+        self.bus = LocalBus() if local else None
+        with self.bus.collecting() if local else contextlib.nullcontext():
+            self.hw = HardwareInterface(context=ctx, namespace=ns, cli_args=common + [
+                '-p', 'lockstep:=true', '-p', 'auto_enable:=true',
+                '-p', f'lockstep_patience_s:={patience_s}'])
+            self.al = AllocatorNode(context=ctx, namespace=ns, cli_args=common + sim + (
+                ['-r', f'force_references:={RELAY_UPSTREAM}'] if local else []))
+            self.fc = {m: ForceControllerNode(f'force_controller_{m}', context=ctx,
+                                              namespace=ns,
+                                              cli_args=common + sim + ['-p', f'muscle:={m}'])
+                       for m in 'ab'}
+        if local:
+            self.bus.link()
+            executor = _Draining(executor, self.bus)
         u = self.user = rclpy.create_node('user', context=ctx, namespace=ns)
+        self.relay = LockstepRelay(u) if local else None
+        if local:
+            self.relay.on_sample = lambda msg: self._next_setpoint(stamp_ns(msg.header.stamp))
         self.pub_torque = u.create_publisher(Float64, 'torque_reference', qos_latched())
         self.pub_stiffness = u.create_publisher(Float64, 'stiffness_reference', qos_latched())
         self.samples: list[tuple[int, float, float]] = []          # stamp ns, theta, torque
@@ -97,6 +128,11 @@ class Suite:
     def _on_joint(self, msg) -> None:
         ns = stamp_ns(msg.header.stamp)
         self.samples.append((ns, msg.position[0], msg.effort[0]))
+        if self.relay is None:
+            self._next_setpoint(ns)
+
+    def _next_setpoint(self, ns: int) -> None:
+        """The profile's setpoint for the sample after the one stamped ``ns``."""
         if self.profile is not None and self.hw.state == 'enabled':
             if self.t0_ns is None:
                 self.t0_ns = ns
@@ -159,9 +195,13 @@ def spin_sim(executor, suite: Suite, duration_s: float, timeout_s: float = 120.0
 
 
 @pytest.fixture
-def suite(context):
-    executor = SingleThreadedExecutor(context=context)
-    s = Suite(context, executor, f'/nodes_{TAG}')
+def suite(context, request):
+    """The suite over the middleware; ``indirect`` parametrisation with 'local': in-process,
+    on the executor the composition spins (events are dispatched in the order they came)."""
+    local = getattr(request, 'param', 'dds') == 'local'
+    executor = (make_executor('events', context) if local
+                else SingleThreadedExecutor(context=context))
+    s = Suite(context, executor, f'/nodes_{TAG}', local=local)
     yield s
     s.destroy()
     executor.shutdown()
@@ -180,6 +220,7 @@ def _profile(t: float) -> tuple[float, float]:
             60.0 + 15.0 * math.sin(2 * math.pi * 2.0 * t))
 
 
+@pytest.mark.parametrize('suite', ['dds', 'local'], indirect=True)
 def test_lockstep_suite_tracks_like_the_offline_loop(suite):
     spin_until(suite.executor, lambda: suite.hw.state == 'enabled', 60, 'auto enable')
     suite.profile = _profile
@@ -213,6 +254,13 @@ def test_lockstep_suite_tracks_like_the_offline_loop(suite):
     assert abs(node_t['lag_ms'] - offline['torque_lag_ms']) <= 2 * DT_S * 1e3
     assert_all_written_safe(suite.hw)
     assert sum(suite.hw.faults.values()) == 0 and suite.hw.state == 'enabled'
+    if suite.bus is not None:
+        # every inner topic went through the process; the user still heard the topics
+        # (the force references come from the relay, over the middleware)
+        assert {s.topic_name.rsplit('/', 2)[-1] for s in suite.bus.subscriptions
+                if not s.local} == {'force_references'}
+        assert sum(s.local for s in suite.bus.subscriptions) >= 7
+        assert suite.commands and suite.k_est
 
 
 BAD_VALUES = [math.nan, math.inf, -math.inf, 1e308, -1e308]

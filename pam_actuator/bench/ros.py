@@ -404,11 +404,14 @@ def side_by_side(duration_s: float, rate_hz: float = 1000.0, composed: bool = Tr
 
 
 def _joint_children(namespace: str, rate_hz: float, priority: int = 0,
-                    composed: bool = False) -> list[tuple[str, list[str]]]:
+                    composed: bool = False,
+                    inner_over_dds: bool = False) -> list[tuple[str, list[str]]]:
     if composed:
+        from ..nodes.composition import DDS_ONLY_FLAG
         from ..tools.suite import composed_args
 
-        argv = [sys.executable, '-m', 'pam_actuator.nodes.composition'] + composed_args(
+        argv = ([sys.executable, '-m', 'pam_actuator.nodes.composition']
+                + ([DDS_ONLY_FLAG] if inner_over_dds else [])) + composed_args(
             namespace, _params_files(rate_hz, priority),
             {'hardware_interface': {'auto_enable': True}})
         return [('composed', argv)]
@@ -416,17 +419,20 @@ def _joint_children(namespace: str, rate_hz: float, priority: int = 0,
 
 
 def suite_alone(duration_s: float, rate_hz: float = 1000.0, priority: int = 0,
-                composed: bool = False) -> dict:
+                composed: bool = False, inner_over_dds: bool = False) -> dict:
     """One suite alone: deadline misses and CPU per node; ``priority`` > 0: the nodes (and this
     process meanwhile) at that SCHED_FIFO priority, as ``realtime_priority`` runs them;
-    ``composed``: the one-process composition, its keys prefixed ``composed_``."""
+    ``composed``: the one-process composition, its keys prefixed ``composed_``, and with
+    ``inner_over_dds`` its inner topics through the middleware as between processes (keys
+    prefixed ``composed_dds_``)."""
     ns = '/bench_alone'
     with _observer_scheduling(priority) as why:
-        r = _run({ns: _joint_children(ns, rate_hz, priority, composed)}, {ns: rate_hz},
-                 duration_s, _log_dir())
+        r = _run({ns: _joint_children(ns, rate_hz, priority, composed, inner_over_dds)},
+                 {ns: rate_hz}, duration_s, _log_dir())
     if why:
         r['errors'].append(f'bench process: realtime priority {priority} not applied ({why})')
-    pre = 'composed_' if composed else ''
+    pre = ('composed_dds_' if composed and inner_over_dds else
+           'composed_' if composed else '')
     out = {'errors': r['errors'], f'{pre}alone_realtime_priority': priority}
     if ns in r:
         s = r[ns]

@@ -6,7 +6,8 @@ Phases, in this order (each can be skipped):
 
 ``core``      step costs of the controller, allocator and twin; the offline loop's speed
 ``latency``   the suite and a bare rclpy relay side by side at 1 kHz (separate processes)
-``deadline``  one suite alone at 1 kHz: deadline misses and CPU per node
+``deadline``  one suite alone at 1 kHz: deadline misses and CPU per node; then the
+              one-process composition, with its inner topics in the process and through DDS
 ``joints``    1, 2, ... suites in separate namespaces at 500 Hz until one misses > 1 %
 ``identify``  the fit of eq. (1) to 60 s of 1 kHz data of one muscle (one BLAS thread)
 
@@ -47,8 +48,10 @@ TARGETS = (
     ('composed_deadline_miss_fraction', '-', None),
     ('deadline_miss_fraction_1khz', '<= 0.01', lambda v: v <= 0.01),
     ('composed_deadline_miss_fraction_1khz', '-', None),
+    ('composed_dds_deadline_miss_fraction_1khz', '-', None),
     ('cpu_percent_per_node', 'reported', None),
     ('composed_cpu_percent_per_node', '-', None),
+    ('composed_dds_cpu_percent_per_node', '-', None),
     ('max_joints_500hz', '>= 2', lambda v: v >= 2),
     ('composed_max_joints_500hz', '-', None),
     ('identify_fit_s', '<= 10', lambda v: v <= 10.0),
@@ -126,6 +129,12 @@ def run_phases(phases: tuple[str, ...], quick: bool, priority: int = 0) -> dict:
         _phase('deadline', f'one composition (bringup --composed) alone, 1 kHz, '
                f'{d["deadline_s"]:g} s' + (f', SCHED_FIFO {priority}' if priority else ''))
         r = ros.suite_alone(d['deadline_s'], priority=priority, composed=True)
+        _errors(out, 'deadline', r.pop('errors'))
+        out.update(r)
+        _phase('deadline', f'the composition with its inner topics through DDS, 1 kHz, '
+               f'{d["deadline_s"]:g} s' + (f', SCHED_FIFO {priority}' if priority else ''))
+        r = ros.suite_alone(d['deadline_s'], priority=priority, composed=True,
+                            inner_over_dds=True)
         _errors(out, 'deadline', r.pop('errors'))
         out.update(r)
     if 'joints' in ros_phases:

@@ -33,6 +33,7 @@ from ..core.params import SPEC
 from .. import topics
 from .common import (Throttle, all_finite, qos_diagnostics, qos_latched, qos_sample, run_node,
                      stamp_ns, status)
+from .local import LocalTopics
 from .params import NodeParameters
 
 __all__ = ['AllocatorNode', 'main', 'PARAMETERS']
@@ -45,7 +46,7 @@ PARAMETERS = ([n for n in SPEC if n.startswith(('geometry.', 'model.', 'limits.'
 _KEEP = 32          # samples kept for matching joint_states and muscle_pressures by stamp
 
 
-class AllocatorNode(Node):
+class AllocatorNode(LocalTopics, Node):
     """The allocator node (see the module docs).
 
     Parameters

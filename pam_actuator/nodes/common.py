@@ -185,10 +185,19 @@ def make_executor(kind: str, context=None):
     raise ParameterError(f'executor = {kind!r}: must be one of events, single')
 
 
-def spin_until_shutdown(executor, context) -> None:
-    """Dispatch callbacks until the context shuts down (SIGINT, SIGTERM, rclpy.shutdown)."""
+def spin_until_shutdown(executor, context, bus=None) -> None:
+    """Dispatch callbacks until the context shuts down (SIGINT, SIGTERM, rclpy.shutdown);
+    with a :class:`~pam_actuator.nodes.local.LocalBus`, deliver what each callback published
+    to the process's own subscribers before waiting again."""
+    if bus is None:
+        while context.ok():
+            executor.spin_once(timeout_sec=0.1)
+        return
+    drain, queue = bus.drain, bus.queue
     while context.ok():
-        executor.spin_once(timeout_sec=0.1)
+        # what is left of a chain of deliveries goes on after the middleware's events
+        executor.spin_once(timeout_sec=0.0 if queue else 0.1)
+        drain()
 
 
 def set_realtime_priority(priority: int) -> str:
@@ -257,12 +266,15 @@ def run_node(prog: str, factory: Callable[..., Any], argv: list[str] | None = No
     return run_nodes(prog, lambda args: [factory(args)], argv)
 
 
-def run_nodes(prog: str, factory: Callable[..., list], argv: list[str] | None = None) -> int:
+def run_nodes(prog: str, factory: Callable[..., list], argv: list[str] | None = None,
+              local: bool = True) -> int:
     """:func:`run_node` for several nodes in one process, on one executor.
 
     ``factory(args)`` returns the nodes; the first one's ``executor`` and
     ``realtime_priority`` apply to the process, and the nodes are closed in reverse order, so
-    that the first (the hardware interface) writes its safe command last.
+    that the first (the hardware interface) writes its safe command last.  ``local``: the
+    topics between the nodes are delivered in the process (:mod:`pam_actuator.nodes.local`),
+    and still published for the rest of the graph; otherwise through the middleware only.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -278,8 +290,17 @@ def run_nodes(prog: str, factory: Callable[..., list], argv: list[str] | None = 
     rclpy.init(args=args)
     nodes: list = []
     code = 0
+    bus = None
     try:
-        nodes.extend(factory(args))
+        if local:
+            from .local import LocalBus
+
+            bus = LocalBus()
+            with bus.collecting():
+                nodes.extend(factory(args))
+            bus.link()
+        else:
+            nodes.extend(factory(args))
         first = nodes[0]
         kind = (first.get_parameter('executor').value if first.has_parameter('executor')
                 else 'single')
@@ -287,7 +308,7 @@ def run_nodes(prog: str, factory: Callable[..., list], argv: list[str] | None = 
         for node in nodes:
             executor.add_node(node)
         _process_settings(first)
-        spin_until_shutdown(executor, first.context)
+        spin_until_shutdown(executor, first.context, bus)
     except ParameterError as e:
         print(f'{prog}: error: {e}', file=sys.stderr)
         code = 2

@@ -5,8 +5,11 @@ The same node classes as the three executables (``hardware_interface``,
 ``force_controller_a``/``_b``, ``allocator``, with those names), with the same topics, so
 that the rest of the graph (setpoints, recorder, ``ros2 param``, the lifecycle services) does
 not see a difference; what changes is that a sample and its answers stay in one process and
-one executor.  The bench measured its sensor-to-command latency at 0.3-0.6 of the bare
-transport floor, against 0.45-0.74 for separate processes (README "Performance").
+one executor, and that the topics between the four nodes are delivered in the process
+(:mod:`pam_actuator.nodes.local`; still published for everyone else).  Messages from other
+processes on those inner topics (a stray pressure command, say) are then not heard; with
+``--inner-topics-over-dds`` before ``--ros-args`` everything goes through the middleware as
+between separate processes.  README "Performance" has the figures of both.
 
 Command line: ``python -m pam_actuator.nodes.composition --ros-args ...``, with the params
 files of the suite, which apply to every node (``/**``) or to one (a section named
@@ -43,9 +46,19 @@ def _nodes(args: list[str]) -> list:
             AllocatorNode()]
 
 
+#: Before ``--ros-args``: the topics between the nodes through the middleware only, as between
+#: separate processes (for comparison; the default delivers them in the process).
+DDS_ONLY_FLAG = '--inner-topics-over-dds'
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``python -m pam_actuator.nodes.composition --ros-args ...``."""
-    return run_nodes('composition', _nodes, argv)
+    """``python -m pam_actuator.nodes.composition [--inner-topics-over-dds] --ros-args ...``."""
+    args = list(sys.argv if argv is None else argv)
+    ros = args.index('--ros-args') if '--ros-args' in args else len(args)
+    dds_only = DDS_ONLY_FLAG in args[:ros]
+    if dds_only:
+        args.remove(DDS_ONLY_FLAG)
+    return run_nodes('composition', _nodes, args, local=not dds_only)
 
 
 if __name__ == '__main__':

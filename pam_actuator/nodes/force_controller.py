@@ -39,6 +39,7 @@ from ..core.params import SPEC, ParameterError, muscle_keys
 from .. import topics
 from .common import (StampMatcher, Throttle, all_finite, qos_command, qos_diagnostics,
                      qos_latched, qos_sample, run_node, stamp_ns, status)
+from .local import LocalTopics
 from .params import NODE_SPEC, NodeParameters
 
 __all__ = ['ForceControllerNode', 'main', 'parameters_for']
@@ -54,7 +55,7 @@ def parameters_for(muscle: str) -> list[str]:
                'autostart', 'executor', 'realtime_priority'])
 
 
-class ForceControllerNode(LifecycleNode):
+class ForceControllerNode(LocalTopics, LifecycleNode):
     """The force controller node of one muscle (see the module docs).
 
     Parameters

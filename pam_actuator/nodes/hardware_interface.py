@@ -60,6 +60,7 @@ from .. import topics
 from .common import (Throttle, all_finite, qos_command, qos_diagnostics, qos_latched,
                      qos_sample, run_node, stamp_ns, status, to_time_msg)
 from .drivers import load_driver
+from .local import LocalTopics
 from .params import NodeParameters
 
 __all__ = ['HardwareInterface', 'main', 'PARAMETERS', 'DISABLED', 'ENABLED', 'FAULT']
@@ -80,7 +81,7 @@ _READ_ONLY = ([n for n in SPEC if n.startswith(('twin.', 'faults.'))]
               + ['controller.rate_filter_s', 'controller.valve_time_constant_s'])
 
 
-class HardwareInterface(LifecycleNode):
+class HardwareInterface(LocalTopics, LifecycleNode):
     """The hardware interface node (see the module docs).
 
     Parameters
