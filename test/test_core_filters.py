@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings, strategies as st
 from scipy import signal
 
 from pam_actuator.core.filters import (
@@ -196,3 +197,22 @@ def test_differentiator_of_a_ramp_is_its_slope():
     assert y[-1] == pytest.approx(0.3, rel=1e-6)
     d.reset(2.0)
     assert d.step(2.0) == pytest.approx(0.0, abs=1e-12)
+
+
+_coefficient = st.floats(-1e3, 1e3).filter(lambda x: abs(x) >= 1e-3)
+
+
+@settings(max_examples=300)
+@given(st.lists(_coefficient, min_size=1, max_size=5),
+       st.lists(_coefficient, min_size=1, max_size=5), st.floats(1e-4, 0.1))
+def test_tustin_equals_scipy_bilinear_on_any_polynomials(num, den, dt_s):
+    b, a = tustin(num, den, dt_s)
+    b_ref, a_ref = signal.bilinear(num, den, fs=1.0 / dt_s)
+    b_ref, a_ref = np.atleast_1d(b_ref), np.atleast_1d(a_ref)
+    assume(abs(a_ref[0]) > 1e-9 * np.abs(a_ref).max())
+    b_ref, a_ref = b_ref / a_ref[0], a_ref / a_ref[0]
+    # scipy strips leading numerator terms below 1e-14 (its normalize()); here they are kept
+    b_ref = np.concatenate([np.zeros(len(b) - len(b_ref)), b_ref])
+    np.testing.assert_allclose(b, b_ref, rtol=1e-9,
+                               atol=max(1e-14, 1e-12 * np.abs(b_ref).max()))
+    np.testing.assert_allclose(a, a_ref, rtol=1e-9, atol=1e-12 * np.abs(a_ref).max())

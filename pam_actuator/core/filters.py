@@ -2,8 +2,10 @@
 """Discretised linear filters: C(s) of eq. (31), PID, low-pass, differentiators.
 
 Continuous transfer functions are discretised once, at construction, by the bilinear (Tustin)
-transform of :func:`scipy.signal.bilinear`; the per-sample update is plain float arithmetic in
-direct form II transposed, so it is cheap enough for the control loop.
+transform (the same as :func:`scipy.signal.bilinear`, written out on numpy polynomials so that
+the nodes do not import ``scipy.signal``, which took 0.9 of the 1.0 s that a force
+controller's import cost); the per-sample update is plain float arithmetic in direct form II
+transposed, so it is cheap enough for the control loop.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import math
 from typing import Sequence
 
 import numpy as np
-from scipy import signal
+from numpy.polynomial import polynomial as _poly
 
 __all__ = ['Biquad', 'tustin', 'leadlag_tf', 'pid_tf', 'lowpass_tf', 'derivative_tf',
            'Differentiator']
@@ -26,8 +28,22 @@ def tustin(num: Sequence[float], den: Sequence[float],
     """
     if not (math.isfinite(dt_s) and dt_s > 0.0):
         raise ValueError(f'dt_s = {dt_s!r}: must be > 0 (s)')
-    b, a = signal.bilinear(np.asarray(num, float), np.asarray(den, float), fs=1.0 / dt_s)
-    return np.atleast_1d(b) / a[0], np.atleast_1d(a) / a[0]
+    num_s = np.atleast_1d(np.asarray(num, float))
+    den_s = np.atleast_1d(np.asarray(den, float))
+    m = max(len(num_s), len(den_s)) - 1
+    k = 2.0 / dt_s
+    # s = k (1 - z^-1) / (1 + z^-1); both sides times (1 + z^-1)^m: polynomials in z^-1
+    terms = [_poly.polymul(_poly.polypow([1.0, -1.0], i), _poly.polypow([1.0, 1.0], m - i))
+             * k ** i for i in range(m + 1)]
+
+    def substituted(c: np.ndarray) -> np.ndarray:
+        out = np.zeros(m + 1)
+        for i, ci in enumerate(c[::-1]):               # ci multiplies s^i
+            out += ci * terms[i]
+        return out
+
+    b, a = substituted(num_s), substituted(den_s)
+    return b / a[0], a / a[0]
 
 
 def leadlag_tf(kp: float, ti_s: float, td_s: float, xi: float, alpha: float):
