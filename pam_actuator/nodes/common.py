@@ -267,14 +267,15 @@ def run_node(prog: str, factory: Callable[..., Any], argv: list[str] | None = No
 
 
 def run_nodes(prog: str, factory: Callable[..., list], argv: list[str] | None = None,
-              local: bool = True) -> int:
+              local: bool = False) -> int:
     """:func:`run_node` for several nodes in one process, on one executor.
 
     ``factory(args)`` returns the nodes; the first one's ``executor`` and
     ``realtime_priority`` apply to the process, and the nodes are closed in reverse order, so
-    that the first (the hardware interface) writes its safe command last.  ``local``: the
-    topics between the nodes are delivered in the process (:mod:`pam_actuator.nodes.local`),
-    and still published for the rest of the graph; otherwise through the middleware only.
+    that the first (the hardware interface) writes its safe command last.  ``local`` (the
+    composition): the topics between the nodes are delivered in the process
+    (:mod:`pam_actuator.nodes.local`), and still published for the rest of the graph;
+    otherwise, as for a single node, through the middleware only.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException

@@ -100,7 +100,6 @@ class LocalBus:
         self.subscriptions: list[_Subscription] = []
         #: (subscription, message) waiting to be delivered, in publication order.
         self.queue: deque = deque()
-        self.linked = False
 
     @contextlib.contextmanager
     def collecting(self) -> Iterator['LocalBus']:
@@ -139,7 +138,6 @@ class LocalBus:
                 p.subscribers.append(s)
                 if p.last is not None:
                     self.queue.append((s, p.last))
-        self.linked = True
 
     #: Deliveries per :meth:`drain`: a real-time tick's chain (sample, references, commands)
     #: is about ten; in lockstep the chain never ends (each pair of commands steps the twin),
