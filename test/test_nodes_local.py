@@ -40,8 +40,7 @@ def _spin_until(executor, bus, condition, timeout_s: float = 10.0) -> None:
     end = time.monotonic() + timeout_s
     while not condition():
         assert time.monotonic() < end, 'timed out'
-        executor.spin_once(timeout_sec=0.01)
-        bus.drain()
+        bus.spin_once(executor, 0.01)
 
 
 def test_inner_topics_are_the_topics_between_the_nodes():
@@ -54,7 +53,7 @@ def test_inner_topics_are_the_topics_between_the_nodes():
 def test_linked_topics_are_delivered_in_process_in_order_and_still_published(context):
     ns = f'/local_{os.getpid()}'
     bus = LocalBus()
-    got: dict[str, list] = {'joint': [], 'state': [], 'refs': [], 'other': []}
+    got: dict[str, list] = {'joint': [], 'state': [], 'refs': []}
     with bus.collecting():
         pub_node = Composed('pub', context=context, namespace=ns)
         pub_joint = pub_node.create_publisher(String, topics.JOINT_STATES, qos_sample())

@@ -63,9 +63,8 @@ class _Draining:
     def __init__(self, executor, bus: LocalBus) -> None:
         self._executor, self._bus = executor, bus
 
-    def spin_once(self, timeout_sec: float | None = None) -> None:
-        self._executor.spin_once(timeout_sec=0.0 if self._bus.queue else timeout_sec)
-        self._bus.drain()
+    def spin_once(self, timeout_sec: float) -> None:
+        self._bus.spin_once(self._executor, timeout_sec)
 
     def __getattr__(self, name: str):
         return getattr(self._executor, name)

@@ -193,11 +193,8 @@ def spin_until_shutdown(executor, context, bus=None) -> None:
         while context.ok():
             executor.spin_once(timeout_sec=0.1)
         return
-    drain, queue = bus.drain, bus.queue
     while context.ok():
-        # what is left of a chain of deliveries goes on after the middleware's events
-        executor.spin_once(timeout_sec=0.0 if queue else 0.1)
-        drain()
+        bus.spin_once(executor, 0.1)
 
 
 def set_realtime_priority(priority: int) -> str:

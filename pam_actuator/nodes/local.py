@@ -23,8 +23,7 @@ Usage (what :func:`pam_actuator.nodes.common.run_nodes` does with ``local=True``
         nodes = [HardwareInterface(), ...]     # nodes with the LocalTopics mixin
     bus.link()
     while context.ok():
-        executor.spin_once(timeout_sec=0.0 if bus.queue else 0.1)
-        bus.drain()
+        bus.spin_once(executor, 0.1)
 """
 
 from __future__ import annotations
@@ -144,12 +143,19 @@ class LocalBus:
     #: and the middleware's own events (setpoints, services) must get their turn.
     BUDGET = 64
 
+    def spin_once(self, executor, timeout_sec: float) -> None:
+        """One turn of the spin loop: the executor's next event (without waiting while
+        deliveries are queued: what is left of a chain goes on after the middleware's events),
+        then :meth:`drain`."""
+        executor.spin_once(timeout_sec=0.0 if self.queue else timeout_sec)
+        self.drain()
+
     def drain(self, budget: int = BUDGET) -> int:
         """Deliver the queued messages, including those their callbacks publish, up to
-        ``budget``; returns the number delivered (the rest wait for the next call: spin with
-        a zero timeout while :attr:`queue` is not empty).  A callback that raises is reported
-        on its node's logger, and the rest are still delivered (the nodes' callbacks catch
-        their own errors; this is the last line)."""
+        ``budget``; returns the number delivered (the rest wait for the next call;
+        :meth:`spin_once` does not wait while :attr:`queue` is not empty).  A callback that
+        raises is reported on its node's logger, and the rest are still delivered (the nodes'
+        callbacks catch their own errors; this is the last line)."""
         n = 0
         queue = self.queue
         while queue and n < budget:
