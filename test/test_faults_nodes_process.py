@@ -182,6 +182,7 @@ class Suite:
 
         Without auto_enable the service is asked as soon as the observer has the hardware's
         state, so the observer is matched before the motion starts and sees every state after.
+        Returns once the allocator also hears the observer's setpoints.
         """
         obs = self.observer
         start = time.monotonic()
@@ -197,6 +198,11 @@ class Suite:
                 obs.call_enable(True)
                 next_ask = time.monotonic() + 0.2
             obs.spin(0.02)
+        # the tests' setpoints must reach the allocator when they are sent: a late match gets
+        # only the newest (latched) one, e.g. one sent during a fault, after the re-enable
+        obs.wait(lambda: obs.torque.get_subscription_count() >= 1
+                 and obs.stiffness.get_subscription_count() >= 1, timeout_s,
+                 'the allocator to match the setpoint publishers')
 
     def writes(self) -> np.ndarray:
         """Every valve write so far: rows (twin time s, P_a Pa, P_b Pa, wall s)."""
