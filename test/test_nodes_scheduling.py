@@ -124,3 +124,41 @@ def test_a_lockstep_node_keeps_normal_scheduling_even_when_asked(tmp_path):
     assert policies == {os.SCHED_OTHER}, log
     assert 'SCHED_FIFO' not in log
     assert code == 0, log
+
+
+_STOP_CHILD = textwrap.dedent('''
+    import os, signal, sys
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from pam_actuator.nodes.common import run_nodes
+
+    class Probe(Node):
+        """Notes, when it is destroyed, how many nodes its executor still dispatches."""
+        def destroy_node(self):
+            print('held at destroy:', len(self.executor.get_nodes()), flush=True)
+            super().destroy_node()
+
+    def factory(args):
+        nodes = []
+        for name in ('first', 'second'):
+            node = Probe(name, cli_args=['--ros-args', '-p', f'executor:={sys.argv[1]}'])
+            node.declare_parameter('executor', 'single')
+            node.create_subscription(JointState, 'probe', lambda m: None, 10)
+            nodes.append(node)
+        nodes[0].create_timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
+        return nodes
+
+    sys.exit(run_nodes('probe', factory, [sys.argv[0]]))
+''')
+
+
+@pytest.mark.parametrize('kind', ['events', 'single'])
+def test_sigint_detaches_the_executor_before_the_nodes_are_destroyed(kind):
+    # the EventsExecutor keeps a middleware callback per entity; a node destroyed under it let a
+    # middleware thread call freed memory (a segfault, or a heap-corruption abort, after SIGINT)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(150 + os.getpid() % 50),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    done = subprocess.run([sys.executable, '-c', _STOP_CHILD, kind], capture_output=True,
+                          text=True, timeout=60, env=env)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines() == ['held at destroy: 0'] * 2, done.stdout + done.stderr

@@ -253,6 +253,20 @@ def _process_settings(node) -> None:
         node.get_logger().info(f'scheduling: SCHED_FIFO priority {priority}')
 
 
+def _detach(executor) -> None:
+    """Let the executor drop every entity before the nodes are destroyed.
+
+    The EventsExecutor has a callback registered in the middleware for each subscription,
+    service and timer; destroying a node while they are registered lets a middleware thread
+    call into freed memory (seen: a segfault or a heap-corruption abort after SIGINT, about one
+    stop in twenty).  ``shutdown`` clears them.
+    """
+    try:
+        executor.shutdown(timeout_sec=1.0)
+    except Exception:                   # the process is ending; the nodes are closed already
+        pass
+
+
 def run_node(prog: str, factory: Callable[..., Any], argv: list[str] | None = None) -> int:
     """``main`` of a node: validate the command line, spin, shut down cleanly.
 
@@ -289,6 +303,7 @@ def run_nodes(prog: str, factory: Callable[..., list], argv: list[str] | None = 
     nodes: list = []
     code = 0
     bus = None
+    executor = None
     try:
         if local:
             from .local import LocalBus
@@ -325,6 +340,9 @@ def run_nodes(prog: str, factory: Callable[..., list], argv: list[str] | None = 
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
+        if executor is not None:
+            _detach(executor)
+        for node in reversed(nodes):
             node.destroy_node()
         try:
             rclpy.try_shutdown()
