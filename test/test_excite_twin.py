@@ -255,6 +255,9 @@ def test_refuses_to_play_beside_another_pressure_command_publisher(tmp_path, ros
     finally:
         rclpy.try_shutdown(context=context)
     assert done.returncode == 1, done.stdout + done.stderr
-    assert 'force_controller_a also publishes' in done.stderr, done.stderr
+    # named once discovery has the stray's node; its endpoint can come first (seen under load)
+    assert re.search(r'(force_controller_a|a node not yet discovered by name) also publishes '
+                     + re.escape(f'{namespace}/muscle_a/pressure_command'), done.stderr), \
+        done.stderr
     assert 'hardware_interface exited with code 0' in done.stdout
     assert 'profile played to its end' not in done.stdout

@@ -96,6 +96,15 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
+#: The name the middleware gives an endpoint whose node it has not yet discovered.
+UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'
+
+
+def _node_label(name: str) -> str:
+    """A publisher's node name for a message (its endpoint can be seen before its node)."""
+    return 'a node not yet discovered by name' if name == UNKNOWN_NODE_NAME else name
+
+
 class _Plan:
     """Everything excite will do, checked before anything starts."""
 
@@ -318,7 +327,8 @@ class _Session:
         from ..tools.exciter import EXCITER_NODE_NAME
 
         for pub in self.exciter.pub:
-            others = [i.node_name for i in self.node.get_publishers_info_by_topic(pub.topic_name)
+            others = [_node_label(i.node_name)
+                      for i in self.node.get_publishers_info_by_topic(pub.topic_name)
                       if i.node_name != EXCITER_NODE_NAME]
             if others:
                 return (f'{", ".join(sorted(set(others)))} also publishes {pub.topic_name}: stop '
