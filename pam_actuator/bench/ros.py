@@ -214,8 +214,13 @@ class Observer:
         return False
 
     def answering(self) -> bool:
-        """Every namespace has answered on both commands."""
-        return all(log for per_ns in self.arrivals.values() for log in per_ns.values())
+        """Every namespace has answered on both commands, and its samples arrive here too.
+
+        Each topic is matched on its own: on a busy machine the commands can be heard seconds
+        before the samples, and a window measured meanwhile counts no periods.
+        """
+        return (all(log for per_ns in self.arrivals.values() for log in per_ns.values())
+                and all(self.ticks.values()))
 
     def clear(self) -> None:
         """Forget everything seen so far."""
@@ -312,7 +317,7 @@ def _run(groups: dict[str, list[tuple[str, list[str]]]], rates: dict[str, float]
                 dead = [c for _, c in children if c.poll() is not None]
                 if not ok or dead:
                     result['errors'].append(
-                        'no answers within %g s' % STARTUP_TIMEOUT_S if not dead else
+                        'no samples and answers within %g s' % STARTUP_TIMEOUT_S if not dead else
                         'ended early: ' + ', '.join(f'{c.name} (exit {c.poll()}): '
                                                     f'{c.log_tail(2)}' for c in dead))
                     return result
