@@ -186,6 +186,10 @@ class Suite:
         """
         obs = self.observer
         start = time.monotonic()
+        if not self.auto_enable:
+            # matched before the enable: the motion (and a relative fault schedule) starts at
+            # the enable, and waiting for the match after it lets twin time run on
+            self._wait_setpoints_matched(timeout_s)
         next_ask = start + (ask_after_s if self.auto_enable else 0.0)
         while obs.state != 'enabled':
             for c in self.children.values():
@@ -198,8 +202,12 @@ class Suite:
                 obs.call_enable(True)
                 next_ask = time.monotonic() + 0.2
             obs.spin(0.02)
-        # the tests' setpoints must reach the allocator when they are sent: a late match gets
-        # only the newest (latched) one, e.g. one sent during a fault, after the re-enable
+        self._wait_setpoints_matched(timeout_s)
+
+    def _wait_setpoints_matched(self, timeout_s: float) -> None:
+        """The tests' setpoints must reach the allocator when they are sent: a late match gets
+        only the newest (latched) one, e.g. one sent during a fault, after the re-enable."""
+        obs = self.observer
         obs.wait(lambda: obs.torque.get_subscription_count() >= 1
                  and obs.stiffness.get_subscription_count() >= 1, timeout_s,
                  'the allocator to match the setpoint publishers')
