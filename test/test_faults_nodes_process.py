@@ -59,6 +59,7 @@ class Observer:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Bool, Float64, String
         from std_srvs.srv import SetBool, Trigger
@@ -79,6 +80,11 @@ class Observer:
         n.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diag,
                               qos_diagnostics())
         n.create_subscription(JointState, topics.JOINT_STATES, self._on_joint, qos_sample())
+        #: Measured pressures by sample: rows (twin time s, P_a Pa, P_b Pa).
+        self.pressures: list[tuple[float, float, float]] = []
+        # deep: the executor spins only while the test waits, and every sample is wanted
+        n.create_subscription(JointState, topics.MUSCLE_PRESSURES, self._on_pressures,
+                              QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
         self.torque = n.create_publisher(Float64, topics.TORQUE_REFERENCE, qos_latched())
         self.stiffness = n.create_publisher(Float64, topics.STIFFNESS_REFERENCE, qos_latched())
         self.estop_topic = n.create_publisher(Bool, topics.EMERGENCY_STOP, 10)
@@ -95,6 +101,10 @@ class Observer:
         for s in msg.status:
             if s.name.endswith(': hardware'):
                 self.diagnostics.append(s)
+
+    def _on_pressures(self, msg) -> None:
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        self.pressures.append((stamp, msg.effort[0], msg.effort[1]))
 
     def _on_joint(self, msg) -> None:
         self.sample_time_s = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
@@ -378,10 +388,25 @@ def test_emergency_stop_within_one_period_latched_until_reset_then_sigterm(suite
     assert len(busy(w[(w[:, 3] > answered_at) & (w[:, 3] <= latched_until)])) == 0
     # re-enable: from the measured pressures (which only fell while vented), a ramp, no jump
     busy_before = busy(w[w[:, 3] <= asked_at])[-1, 1:3]
-    again = w[(w[:, 3] > latched_until) & (w[:, 3] <= topic_at)][:, 1:3]
-    ramp = again[np.flatnonzero(again.max(axis=1) > 0.0)[0]:]
+    again = w[(w[:, 3] > latched_until) & (w[:, 3] <= topic_at)]
+    again = again[np.flatnonzero(again[:, 1:3].max(axis=1) > 0.0)[0]:]
+    ramp, t = again[:, 1:3], again[:, 0]
     assert np.all(ramp[0] <= busy_before) and ramp[-1].min() > 5e4, (busy_before, ramp[[0, -1]])
-    assert np.abs(np.diff(ramp, axis=0)).max() < 2.5e4
+    # The blend of enable_ramp_s: the command is P0 + w (C - P0), P0 the pressures measured at
+    # the enable's sample, C the controllers' command in [0, P_max], w = (t - t_enable) / ramp
+    # up to 1.  The enable's sample is the first busy write's or the one before (when P0 is 0):
+    # every write stays inside the envelope that allows, whatever the controllers do (coming out
+    # of saturation they move tens of kPa per period); a jump to their command leaves it.
+    enable_ramp_s = NODE_SPEC['enable_ramp_s'].default
+    p_max = Settings({})['limits.pressure_max_pa']
+    measured = np.array(obs.pressures)
+    at_enable = measured[(measured[:, 0] >= t[0] - 2.5 * DT_S) & (measured[:, 0] <= t[0] + 1e-6)]
+    assert len(at_enable), 'no measured pressures around the enable'
+    p0_low, p0_high = at_enable[:, 1:3].min(axis=0), at_enable[:, 1:3].max(axis=0)
+    blend = np.minimum((t - t[0] + DT_S) / enable_ramp_s, 1.0)[:, None]
+    assert np.all(ramp <= p0_high + blend * (p_max - p0_high) + 1.0), (p0_high, ramp[:20])
+    assert np.all(ramp >= p0_low * (1.0 - blend) - 1.0), (p0_low, ramp[:20])
+    assert blend[-1, 0] == 1.0 and len(ramp) > 1.5 * enable_ramp_s / DT_S, len(ramp)
     # the topic's stop: vented after at most the ticks that ran while the message travelled,
     # and held until the reset
     after_topic = w[(w[:, 3] > topic_at) & (w[:, 3] <= reenabled_at)]
