@@ -127,7 +127,7 @@ def test_a_lockstep_node_keeps_normal_scheduling_even_when_asked(tmp_path):
 
 
 _STOP_CHILD = textwrap.dedent('''
-    import os, signal, sys
+    import sys
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
     from pam_actuator.nodes.common import run_nodes
@@ -145,7 +145,11 @@ _STOP_CHILD = textwrap.dedent('''
             node.declare_parameter('executor', 'single')
             node.create_subscription(JointState, 'probe', lambda m: None, 10)
             nodes.append(node)
-        nodes[0].create_timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
+        once = []
+        def spinning():
+            if not once:
+                once.append(print('spinning', flush=True))
+        nodes[0].create_timer(0.05, spinning)
         return nodes
 
     sys.exit(run_nodes('probe', factory, [sys.argv[0]]))
@@ -156,9 +160,17 @@ _STOP_CHILD = textwrap.dedent('''
 def test_sigint_detaches_the_executor_before_the_nodes_are_destroyed(kind):
     # the EventsExecutor keeps a middleware callback per entity; a node destroyed under it let a
     # middleware thread call freed memory (a segfault, or a heap-corruption abort, after SIGINT)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(150 + os.getpid() % 50),
+    import signal
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(55 + os.getpid() % 5),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    done = subprocess.run([sys.executable, '-c', _STOP_CHILD, kind], capture_output=True,
-                          text=True, timeout=60, env=env)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.splitlines() == ['held at destroy: 0'] * 2, done.stdout + done.stderr
+    child = subprocess.Popen([sys.executable, '-c', _STOP_CHILD, kind], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        assert child.stdout.readline() == 'spinning\n'
+        child.send_signal(signal.SIGINT)            # from outside, as Ctrl-C and bringup stop it
+        out, err = child.communicate(timeout=30)
+    finally:
+        child.kill()
+    assert child.returncode == 0, err
+    assert out.splitlines() == ['held at destroy: 0'] * 2, out + err

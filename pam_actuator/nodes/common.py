@@ -288,11 +288,16 @@ def run_nodes(prog: str, factory: Callable[..., list], argv: list[str] | None = 
     (:mod:`pam_actuator.nodes.local`), and still published for the rest of the graph;
     otherwise, as for a single node, through the middleware only.
     """
+    import faulthandler
+
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
     from .params import prevalidate_args
 
+    # a crash in the middleware or rclpy's C++ (SIGSEGV, SIGABRT) leaves the Python stack of
+    # every thread in the node's log, whichever executor runs
+    faulthandler.enable()
     args = list(sys.argv if argv is None else argv)
     try:
         prevalidate_args(args)
