@@ -47,7 +47,10 @@ STARTUP_TIMEOUT_S = 60.0
 #: How long a twin's hardware interface may refuse ``enable``, s.
 ENABLE_TIMEOUT_S = 30.0
 #: How long the graph is watched for other pressure-command publishers before enabling, s.
-GRAPH_SETTLE_S = 1.0
+#: A participant that was already running when this one started can be heard only at its next
+#: periodic announcement (Fast DDS: every 3 s); a stray force controller was missed by a 1 s
+#: watch and a 2 s play on a loaded machine.
+GRAPH_SETTLE_S = 3.5
 #: How long ``enable false`` may take to show as ``disabled`` at the end, s.
 DISABLE_TIMEOUT_S = 10.0
 
