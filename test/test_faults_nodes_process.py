@@ -199,7 +199,7 @@ class Suite:
         if not self.auto_enable:
             # matched before the enable: the motion (and a relative fault schedule) starts at
             # the enable, and waiting for the match after it lets twin time run on
-            self._wait_setpoints_matched(timeout_s)
+            self._wait_matched(timeout_s)
         next_ask = start + (ask_after_s if self.auto_enable else 0.0)
         while obs.state != 'enabled':
             for c in self.children.values():
@@ -212,15 +212,19 @@ class Suite:
                 obs.call_enable(True)
                 next_ask = time.monotonic() + 0.2
             obs.spin(0.02)
-        self._wait_setpoints_matched(timeout_s)
+        self._wait_matched(timeout_s)
 
-    def _wait_setpoints_matched(self, timeout_s: float) -> None:
-        """The tests' setpoints must reach the allocator when they are sent: a late match gets
-        only the newest (latched) one, e.g. one sent during a fault, after the re-enable."""
+    def _wait_matched(self, timeout_s: float) -> None:
+        """The topics the tests rely on are matched: the setpoints must reach the allocator when
+        they are sent (a late match gets only the newest, latched one, e.g. one sent during a
+        fault, after the re-enable), and the hardware's diagnostics must reach the test."""
         obs = self.observer
         obs.wait(lambda: obs.torque.get_subscription_count() >= 1
                  and obs.stiffness.get_subscription_count() >= 1, timeout_s,
                  'the allocator to match the setpoint publishers')
+        # and the hardware's diagnostics reach the test (each topic is matched on its own: one
+        # run saw the state change to 'fault' but no diagnostics for 5 s)
+        obs.wait(lambda: bool(obs.diagnostics), timeout_s, "the hardware's diagnostics")
 
     def writes(self) -> np.ndarray:
         """Every valve write so far: rows (twin time s, P_a Pa, P_b Pa, wall s)."""
