@@ -130,7 +130,7 @@ _STOP_CHILD = textwrap.dedent('''
     import sys
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
-    from pam_actuator.nodes.common import run_nodes
+    from pam_actuator.nodes.common import end_process, run_nodes
 
     class Probe(Node):
         """Notes, when it is destroyed, how many nodes its executor still dispatches."""
@@ -152,7 +152,7 @@ _STOP_CHILD = textwrap.dedent('''
         nodes[0].create_timer(0.05, spinning)
         return nodes
 
-    sys.exit(run_nodes('probe', factory, [sys.argv[0]]))
+    end_process(run_nodes('probe', factory, [sys.argv[0]]))     # as the nodes' main() end
 ''')
 
 

@@ -31,8 +31,8 @@ from rclpy.node import Node
 from ..core.allocator import Allocator
 from ..core.params import SPEC
 from .. import topics
-from .common import (Throttle, all_finite, qos_diagnostics, qos_latched, qos_sample, run_node,
-                     stamp_ns, status)
+from .common import (Throttle, all_finite, end_process, qos_diagnostics, qos_latched,
+                     qos_sample, run_node, stamp_ns, status)
 from .local import LocalTopics
 from .params import NodeParameters
 
@@ -329,7 +329,7 @@ def _or_none(value: float | None) -> Any:
 
 def main(argv: list[str] | None = None) -> int:
     """Console script ``allocator``."""
-    return run_node('allocator', lambda args: AllocatorNode(), argv)
+    return end_process(run_node('allocator', lambda args: AllocatorNode(), argv))
 
 
 if __name__ == '__main__':

@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import math
 import sys
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, NoReturn
 
 from ..core.params import ParameterError
 
 __all__ = ['qos_sample', 'qos_latched', 'qos_command', 'qos_diagnostics', 'stamp_ns',
            'to_time_msg', 'all_finite', 'Throttle', 'status', 'make_executor',
-           'set_realtime_priority', 'run_node', 'run_nodes']
+           'set_realtime_priority', 'run_node', 'run_nodes', 'end_process']
 
 
 def _qos(depth: int, latched: bool):
@@ -356,4 +356,30 @@ def run_nodes(prog: str, factory: Callable[..., list], argv: list[str] | None = 
             # and its call ("rcl_shutdown already called"): the process is ending either way
             if 'already called' not in str(e):
                 raise
+        # the middleware's participant, now, while faulthandler still reports (see end_process)
+        rclpy.get_default_context().destroy()
     return code
+
+
+def end_process(code: int) -> NoReturn:
+    """End a node process with ``code`` right after :func:`run_nodes` has shut it down.
+
+    Everything of the node is done by then (closed, the safe command written, the nodes, the
+    executor and the middleware's participant destroyed).  What is left is the interpreter's
+    teardown and the C++ libraries' static destructors, where a stopped node process crashed
+    now and then (exit -11 with no Python stack, i.e. after faulthandler's end) and reported a
+    failure for a clean stop.  The output buffers are flushed first.
+    """
+    import ctypes
+    import os
+
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    try:
+        ctypes.CDLL(None).fflush(None)          # C stdio (rcutils may log through stdout)
+    except (OSError, AttributeError):
+        pass
+    os._exit(code)

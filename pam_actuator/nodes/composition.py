@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import sys
 
-from .common import run_nodes
+from .common import end_process, run_nodes
 
 __all__ = ['main', 'NODE_NAMES']
 
@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     dds_only = DDS_ONLY_FLAG in args[:ros]
     if dds_only:
         args.remove(DDS_ONLY_FLAG)
-    return run_nodes('composition', _nodes, args, local=not dds_only)
+    return end_process(run_nodes('composition', _nodes, args, local=not dds_only))
 
 
 if __name__ == '__main__':

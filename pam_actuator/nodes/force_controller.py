@@ -37,8 +37,8 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from ..core.controllers import ForceController
 from ..core.params import SPEC, ParameterError, muscle_keys
 from .. import topics
-from .common import (StampMatcher, Throttle, all_finite, qos_command, qos_diagnostics,
-                     qos_latched, qos_sample, run_node, stamp_ns, status)
+from .common import (StampMatcher, Throttle, all_finite, end_process, qos_command,
+                     qos_diagnostics, qos_latched, qos_sample, run_node, stamp_ns, status)
 from .local import LocalTopics
 from .params import NODE_SPEC, NodeParameters
 
@@ -310,8 +310,8 @@ def _node_name(args: list[str]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Console script ``force_controller``."""
-    return run_node('force_controller',
-                    lambda args: ForceControllerNode(_node_name(args)), argv)
+    return end_process(run_node('force_controller',
+                                lambda args: ForceControllerNode(_node_name(args)), argv))
 
 
 if __name__ == '__main__':

@@ -57,8 +57,8 @@ from ..core.filters import Differentiator
 from ..core.geometry import Geometry
 from ..core.params import SPEC, ParameterError
 from .. import topics
-from .common import (Throttle, all_finite, qos_command, qos_diagnostics, qos_latched,
-                     qos_sample, run_node, stamp_ns, status, to_time_msg)
+from .common import (Throttle, all_finite, end_process, qos_command, qos_diagnostics,
+                     qos_latched, qos_sample, run_node, stamp_ns, status, to_time_msg)
 from .drivers import load_driver
 from .local import LocalTopics
 from .params import NodeParameters
@@ -830,7 +830,7 @@ class HardwareInterface(LocalTopics, LifecycleNode):
 
 def main(argv: list[str] | None = None) -> int:
     """Console script ``hardware_interface``."""
-    return run_node('hardware_interface', lambda args: HardwareInterface(), argv)
+    return end_process(run_node('hardware_interface', lambda args: HardwareInterface(), argv))
 
 
 if __name__ == '__main__':
