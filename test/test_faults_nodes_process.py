@@ -397,16 +397,20 @@ def test_emergency_stop_within_one_period_latched_until_reset_then_sigterm(suite
     ramp, t = again[:, 1:3], again[:, 0]
     assert np.all(ramp[0] <= busy_before) and ramp[-1].min() > 5e4, (busy_before, ramp[[0, -1]])
     # The blend of enable_ramp_s: the command is P0 + w (C - P0), P0 the pressures measured at
-    # the enable's sample, C the controllers' command in [0, P_max], w = (t - t_enable) / ramp
-    # up to 1.  The enable's sample is the first busy write's or the one before (when P0 is 0):
-    # every write stays inside the envelope that allows, whatever the controllers do (coming out
-    # of saturation they move tens of kPa per period); a jump to their command leaves it.
+    # the enable's sample (clamped), C the controllers' command in [0, P_max],
+    # w = (t - t_enable) / ramp up to 1.  The enable's sample is the first busy write's or the
+    # one before (when P0 is 0): every write stays inside the envelope that allows, whatever
+    # the controllers do (coming out of saturation they move tens of kPa per period); a jump
+    # to their command leaves it.
     enable_ramp_s = NODE_SPEC['enable_ramp_s'].default
     p_max = Settings({})['limits.pressure_max_pa']
     measured = np.array(obs.pressures)
     at_enable = measured[(measured[:, 0] >= t[0] - 2.5 * DT_S) & (measured[:, 0] <= t[0] + 1e-6)]
     assert len(at_enable), 'no measured pressures around the enable'
-    p0_low, p0_high = at_enable[:, 1:3].min(axis=0), at_enable[:, 1:3].max(axis=0)
+    # the hardware blends from the measured pressures clamped to [0, P_max] (noise around 0 Pa
+    # reads below it)
+    p0 = np.clip(at_enable[:, 1:3], 0.0, p_max)
+    p0_low, p0_high = p0.min(axis=0), p0.max(axis=0)
     blend = np.minimum((t - t[0] + DT_S) / enable_ramp_s, 1.0)[:, None]
     assert np.all(ramp <= p0_high + blend * (p_max - p0_high) + 1.0), (p0_high, ramp[:20])
     assert np.all(ramp >= p0_low * (1.0 - blend) - 1.0), (p0_low, ramp[:20])
