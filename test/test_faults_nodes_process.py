@@ -28,6 +28,7 @@ pytest.importorskip('rclpy')
 from pam_actuator import topics  # noqa: E402
 from pam_actuator.core.faults import DetectorConfig  # noqa: E402
 from pam_actuator.core.params import Settings  # noqa: E402
+from pam_actuator.nodes.common import stamp_ns  # noqa: E402
 from pam_actuator.nodes.params import NODE_SPEC  # noqa: E402
 from pam_actuator.tools.suite import (NODE_NAMES, find_executable, ros_args,  # noqa: E402
                                       start_child, stop_children)
@@ -103,11 +104,10 @@ class Observer:
                 self.diagnostics.append(s)
 
     def _on_pressures(self, msg) -> None:
-        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        self.pressures.append((stamp, msg.effort[0], msg.effort[1]))
+        self.pressures.append((stamp_ns(msg.header.stamp) * 1e-9, msg.effort[0], msg.effort[1]))
 
     def _on_joint(self, msg) -> None:
-        self.sample_time_s = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        self.sample_time_s = stamp_ns(msg.header.stamp) * 1e-9
 
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds
