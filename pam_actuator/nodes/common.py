@@ -258,8 +258,9 @@ def _detach(executor) -> None:
 
     The EventsExecutor has a callback registered in the middleware for each subscription,
     service and timer; destroying a node while they are registered lets a middleware thread
-    call into freed memory (seen: a segfault or a heap-corruption abort after SIGINT, about one
-    stop in twenty).  ``shutdown`` clears them.
+    call into freed memory (seen: a segfault or a heap-corruption abort after SIGINT, in 1 of
+    40 lockstep bringups).  ``shutdown`` clears them (its ``remove_node`` only queues that for
+    a spin that no longer comes).
     """
     try:
         executor.shutdown(timeout_sec=1.0)
