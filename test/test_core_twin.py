@@ -76,6 +76,18 @@ def test_valve_is_clamped_and_slew_limited():
     assert all(math.isfinite(p) for p in t.pressures_pa)
 
 
+@pytest.mark.parametrize('bad', [math.inf, -math.inf, math.nan])
+def test_a_non_finite_command_vents_like_a_zero_command(bad):
+    vented, zero = twin(), twin()
+    for t in (vented, zero):
+        t.reset(4e5, 4e5)
+    for _ in range(100):
+        vented.step(bad, bad)
+        zero.step(0.0, 0.0)
+    assert vented.pressures_pa == zero.pressures_pa
+    assert max(vented.pressures_pa) < 1e5
+
+
 # -- truth, determinism, sensors --------------------------------------------------------------
 GROUPS = {'beta': ('mu0', 'mu2'), 'elastic': ('eta0', 'eta1', 'eta2', 'eta3', 'eta4', 'eta5'),
           'friction': ('lambda0', 'lambda1', 'lambda2', 'lambda3'), 'stribeck': ('lambda4',),

@@ -22,8 +22,7 @@ lag is integrated exactly over each step, so it is stable at any step.
 from __future__ import annotations
 
 import math
-from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -161,15 +160,6 @@ def draw_truth(nominal_a: MuscleParams, nominal_b: MuscleParams, valve_time_cons
 _new_tuple = tuple.__new__
 
 
-@dataclass
-class _Valve:
-    """State of one valve and the air in its muscle."""
-
-    eps_decay: float
-    pressure_pa: float = 0.0
-    delay: deque = field(default_factory=deque)
-
-
 class Twin:
     """The simulated module.  ``step(p_cmd_a, p_cmd_b)`` advances one control period.
 
@@ -186,8 +176,19 @@ class Twin:
         vs = config.friction_smoothing_mps
         self.muscle_a = MuscleModel(config.muscle_a, vs)
         self.muscle_b = MuscleModel(config.muscle_b, vs)
-        self._h = config.dt_s / config.substeps
-        self._delay_steps = max(0, int(round(config.valve_delay_s / self._h)))
+        self._h = h = config.dt_s / config.substeps
+        self._delay_steps = max(0, int(round(config.valve_delay_s / h)))
+        # Constants of step() and read(), taken out of the config once: the step runs every
+        # control period, and each attribute or property read there costs more than a multiply.
+        self._step_constants = (
+            h, config.geometry.pulley_radius_m, config.geometry.length_a_m,
+            config.geometry.length_b_m, config.geometry.theta0_rad,
+            min(config.valve_pressure_max_pa, config.supply_pressure_pa),
+            config.valve_slew_pa_per_s * h, config.atmosphere_pa, config.polytropic_index,
+            1.0 - math.exp(-h / config.valve_time_constant_a_s),
+            1.0 - math.exp(-h / config.valve_time_constant_b_s),
+            config.substeps, config.link_locked, config.inertia_kgm2, config.dt_s)
+        self._angle_quantum_rad = 2.0 * math.pi / config.encoder_counts_per_rev
         #: Supply pressure now, Pa; starts at ``config.supply_pressure_pa`` and may be lowered
         #: at run time (supply loss, see core.faults).  ``reset()`` leaves it alone.
         self.supply_pressure_pa = config.supply_pressure_pa
@@ -206,12 +207,13 @@ class Twin:
         self.theta_rad = c.lock_angle_rad if c.link_locked else c.initial_angle_rad
         self.theta_rate_rad_s = 0.0
         self.external_torque_nm = 0.0
-        self._valves = []
-        for eps, p0 in ((c.valve_time_constant_a_s, pressure_a_pa),
-                        (c.valve_time_constant_b_s, pressure_b_pa)):
-            v = _Valve(math.exp(-self._h / eps), p0)
-            v.delay = deque([p0] * self._delay_steps)
-            self._valves.append(v)
+        #: valve (= muscle) pressures, Pa
+        self._pressure_a, self._pressure_b = float(pressure_a_pa), float(pressure_b_pa)
+        # transport delay lines: the commands of the last `_delay_steps` substeps, as rings
+        # whose slot `_delay_i` holds the oldest
+        self._delay_a = [self._pressure_a] * self._delay_steps
+        self._delay_b = [self._pressure_b] * self._delay_steps
+        self._delay_i = 0
         self._rng = np.random.default_rng([c.seed, 0x5E05])
         self._noise = []            # a block of standard normal draws, as floats
         self._noise_i = 0
@@ -222,7 +224,7 @@ class Twin:
         g = self.geometry
         la, lb = g.lengths(self.theta_rad)
         ra, rb = g.rates(self.theta_rate_rad_s)
-        pa, pb = self._valves[0].pressure_pa, self._valves[1].pressure_pa
+        pa, pb = self._pressure_a, self._pressure_b
         fa = self.muscle_a.force(pa, la, ra)
         fb = self.muscle_b.force(pb, lb, rb)
         return (fa if fa > 0.0 else 0.0), (fb if fb > 0.0 else 0.0)   # cables only pull
@@ -232,76 +234,73 @@ class Twin:
 
         Non-finite commands are treated as 0 Pa (the valve electronics' safe reading).
         """
-        c = self.config
-        h = self._h
-        g = self.geometry
-        r = g.pulley_radius_m
-        p_top = min(c.valve_pressure_max_pa, c.supply_pressure_pa)
+        (h, r, length_a0, length_b0, theta0, p_top, slew, atm, npoly, keep_a, keep_b,
+         substeps, locked, inertia, dt) = self._step_constants
         # a valve cannot fill above its present supply; it bleeds down toward it at its own lag
-        p_fill = min(p_top, self.supply_pressure_pa)
-        slew = c.valve_slew_pa_per_s * h
-        cmd_a = pressure_cmd_a_pa if math.isfinite(pressure_cmd_a_pa) else 0.0
-        cmd_b = pressure_cmd_b_pa if math.isfinite(pressure_cmd_b_pa) else 0.0
-        cmd_a = min(max(cmd_a, 0.0), p_fill)
-        cmd_b = min(max(cmd_b, 0.0), p_fill)
-        atm, npoly = c.atmosphere_pa, c.polytropic_index
-        inertia = c.inertia_kgm2
+        supply = self.supply_pressure_pa
+        p_fill = p_top if p_top < supply else supply
+        # clamped to [0, p_fill]; a non-finite command (NaN fails every comparison) reads 0 Pa
+        inf = math.inf
+        cmd_a, cmd_b = pressure_cmd_a_pa, pressure_cmd_b_pa
+        cmd_a = (p_fill if cmd_a > p_fill else cmd_a) if 0.0 < cmd_a < inf else 0.0
+        cmd_b = (p_fill if cmd_b > p_fill else cmd_b) if 0.0 < cmd_b < inf else 0.0
         # The two muscles are written out and their model terms taken in one call each: this
         # loop runs `substeps` times per control period and per-muscle tuples, enumerate and
         # method calls cost more than its arithmetic.  Same operations, same order as
         # _muscle_forces() and the per-muscle form, so the same numbers.
-        valve_a, valve_b = self._valves
-        keep_a, keep_b = 1.0 - valve_a.eps_decay, 1.0 - valve_b.eps_decay
-        delayed = self._delay_steps > 0
+        delay_a, delay_b, i = self._delay_a, self._delay_b, self._delay_i
+        n_delay = self._delay_steps
         terms_a, terms_b = self.muscle_a.terms, self.muscle_b.terms
-        length_a0, length_b0, theta0 = g.length_a_m, g.length_b_m, g.theta0_rad
-        locked = c.link_locked
-        for _ in range(c.substeps):
-            d = r * (self.theta_rad - theta0)
+        pa, pb = self._pressure_a, self._pressure_b
+        theta, time_s = self.theta_rad, self.time_s
+        for _ in range(substeps):
+            d = r * (theta - theta0)
             la, lb = length_a0 - d, length_b0 + d             # eq. (3), Geometry.lengths
             rate = r * self.theta_rate_rad_s                  # L_b' = +rate, L_a' = -rate
             beta_a, _, gamma_a, _, vol_a, dvol_a, _ = terms_a(la, -rate)
             beta_b, _, gamma_b, _, vol_b, dvol_b, _ = terms_b(lb, rate)
-            if delayed:
-                valve_a.delay.append(cmd_a)
-                target_a = valve_a.delay.popleft()
-                valve_b.delay.append(cmd_b)
-                target_b = valve_b.delay.popleft()
+            if n_delay:
+                target_a, target_b = delay_a[i], delay_b[i]
+                delay_a[i], delay_b[i] = cmd_a, cmd_b
+                i += 1
+                if i == n_delay:
+                    i = 0
             else:
                 target_a, target_b = cmd_a, cmd_b
             # muscle a: exact first-order lag, eq. (21), slew limit, gas law for the air that
             # the valve has not yet exchanged
-            p = valve_a.pressure_pa
-            dp = (target_a - p) * keep_a
+            dp = (target_a - pa) * keep_a
             if dp > slew:
                 dp = slew
             elif dp < -slew:
                 dp = -slew
             if rate != 0.0:
-                dp -= npoly * (p + atm) * dvol_a / vol_a * -rate * h
-            p += dp
-            pa = valve_a.pressure_pa = 0.0 if p < 0.0 else p_top if p > p_top else p
+                dp -= npoly * (pa + atm) * dvol_a / vol_a * -rate * h
+            pa += dp
+            pa = 0.0 if pa < 0.0 else p_top if pa > p_top else pa
             # muscle b: the same
-            p = valve_b.pressure_pa
-            dp = (target_b - p) * keep_b
+            dp = (target_b - pb) * keep_b
             if dp > slew:
                 dp = slew
             elif dp < -slew:
                 dp = -slew
             if rate != 0.0:
-                dp -= npoly * (p + atm) * dvol_b / vol_b * rate * h
-            p += dp
-            pb = valve_b.pressure_pa = 0.0 if p < 0.0 else p_top if p > p_top else p
+                dp -= npoly * (pb + atm) * dvol_b / vol_b * rate * h
+            pb += dp
+            pb = 0.0 if pb < 0.0 else p_top if pb > p_top else pb
             fa = pa * beta_a - gamma_a                        # eq. (2)
             fb = pb * beta_b - gamma_b
             fa = fa if fa > 0.0 else 0.0                      # cables only pull
             fb = fb if fb > 0.0 else 0.0
-            self._forces = (fa, fb)
             if not locked:
                 self._step_link(r * (fa - fb), h, inertia)
-            self.time_s += h
+                theta = self.theta_rad
+            time_s += h
+        self._pressure_a, self._pressure_b = pa, pb
+        self._forces = (fa, fb)
+        self._delay_i = i
         # keep time an exact multiple of dt against rounding
-        self.time_s = round(self.time_s / c.dt_s) * c.dt_s
+        self.time_s = round(time_s / dt) * dt
 
     def _step_link(self, muscle_torque: float, h: float, inertia: float) -> None:
         c = self.config
@@ -340,7 +339,7 @@ class Twin:
 
     def read_angle(self) -> float:
         """The encoder reading alone (rad, quantised)."""
-        q = 2.0 * math.pi / self.config.encoder_counts_per_rev
+        q = self._angle_quantum_rad
         return round(self.theta_rad / q) * q
 
     def read(self) -> Measurement:
@@ -359,8 +358,8 @@ class Twin:
             self.read_angle(),
             fa + c.force_bias_a_n + c.force_noise_n * n_fa,
             fb + c.force_bias_b_n + c.force_noise_n * n_fb,
-            self._valves[0].pressure_pa + c.pressure_noise_pa * n_pa,
-            self._valves[1].pressure_pa + c.pressure_noise_pa * n_pb,
+            self._pressure_a + c.pressure_noise_pa * n_pa,
+            self._pressure_b + c.pressure_noise_pa * n_pb,
         ))
 
     def true_stiffness(self) -> float:
@@ -378,10 +377,10 @@ class Twin:
         beta_b, phi_b, _, psi_b, vol_b, dvol_b, _ = self.muscle_b.terms(lb, rate)
         npoly, atm = c.polytropic_index, c.atmosphere_pa
         total = 0.0
-        p = self._valves[0].pressure_pa
+        p = self._pressure_a
         dp_dl = -npoly * (p + atm) * dvol_a / vol_a
         total += p * phi_a + dp_dl * beta_a - psi_a
-        p = self._valves[1].pressure_pa
+        p = self._pressure_b
         dp_dl = -npoly * (p + atm) * dvol_b / vol_b
         total += p * phi_b + dp_dl * beta_b - psi_b
         return g.pulley_radius_m ** 2 * total
@@ -390,10 +389,10 @@ class Twin:
         """Ground truth at the present time."""
         fa, fb = self._forces
         return _new_tuple(TrueState, (self.time_s, self.theta_rad, self.theta_rate_rad_s, fa, fb,
-                                      self._valves[0].pressure_pa, self._valves[1].pressure_pa,
+                                      self._pressure_a, self._pressure_b,
                                       self.geometry.torque(fa, fb), self.true_stiffness()))
 
     @property
     def pressures_pa(self) -> tuple[float, float]:
         """True valve pressures (Pa)."""
-        return self._valves[0].pressure_pa, self._valves[1].pressure_pa
+        return self._pressure_a, self._pressure_b
