@@ -95,11 +95,38 @@ class Allocator:
 
     def __init__(self, geometry: Geometry, model_a: MuscleModel, model_b: MuscleModel,
                  limits: AllocatorLimits = AllocatorLimits()) -> None:
-        self.geometry = geometry
-        self.model_a = model_a
-        self.model_b = model_b
-        self.limits = limits
+        self._geometry = geometry
+        self._model_a = model_a
+        self._model_b = model_b
+        self._limits = limits
+        # The constants of step(), as plain floats in one tuple: the step runs every control
+        # period, and an attribute read there costs as much as a multiply.
+        self._constants = (
+            geometry.pulley_radius_m, geometry.theta0_rad, geometry.length_a_m,
+            geometry.length_b_m, limits.angle_max_rad, limits.rate_max_mps, limits.force_min_n,
+            limits.pressure_max_pa, limits.torque_max_nm, limits.stiffness_min_nm_per_rad,
+            limits.stiffness_max_nm_per_rad, limits.degenerate_w, model_a.zeta_pa)
         self._safe = self._fallback()
+
+    @property
+    def geometry(self) -> Geometry:
+        """The joint's geometry (read-only: build a new allocator to change it)."""
+        return self._geometry
+
+    @property
+    def model_a(self) -> MuscleModel:
+        """The controller's model of muscle a (read-only)."""
+        return self._model_a
+
+    @property
+    def model_b(self) -> MuscleModel:
+        """The controller's model of muscle b (read-only)."""
+        return self._model_b
+
+    @property
+    def limits(self) -> AllocatorLimits:
+        """The allocator's limits (read-only: build a new allocator to change them)."""
+        return self._limits
 
     @classmethod
     def from_settings(cls, settings) -> 'Allocator':
@@ -135,72 +162,80 @@ class Allocator:
         Allocation
             Never NaN.  Non-finite inputs raise ``ValueError`` naming the input.
         """
-        isfinite = math.isfinite
-        if not (isfinite(torque_nm) and isfinite(stiffness_nm_per_rad) and isfinite(theta_rad)
-                and isfinite(theta_rate_rad_s)):
+        # x * 0.0 is 0.0 for every finite x and NaN for +-inf and NaN: one test for all four
+        if not (torque_nm * 0.0 + stiffness_nm_per_rad * 0.0 + theta_rad * 0.0
+                + theta_rate_rad_s * 0.0 == 0.0):
             for name, value in (('torque_nm', torque_nm),
                                 ('stiffness_nm_per_rad', stiffness_nm_per_rad),
                                 ('theta_rad', theta_rad), ('theta_rate_rad_s', theta_rate_rad_s)):
-                if not isfinite(value):
+                if not math.isfinite(value):
                     raise ValueError(f'allocator input {name} = {value!r}: must be finite')
-        g, lim, ma, mb = self.geometry, self.limits, self.model_a, self.model_b
-        r = g.pulley_radius_m
+        (r, theta0, length_a0, length_b0, angle_max, rate_max, force_min, pmax, torque_max,
+         k_min, k_max, degenerate_w, zeta) = self._constants
         input_clipped = False
-        dtheta = theta_rad - g.theta0_rad
-        if abs(dtheta) > lim.angle_max_rad:
-            dtheta = math.copysign(lim.angle_max_rad, dtheta)
+        dtheta = theta_rad - theta0
+        if dtheta > angle_max or dtheta < -angle_max:
+            dtheta = angle_max if dtheta > 0.0 else -angle_max
             input_clipped = True
-        rate_a, rate_b = g.rates(theta_rate_rad_s)
-        if abs(rate_a) > lim.rate_max_mps:
-            rate_a, rate_b = g.rates(math.copysign(lim.rate_max_mps / r, theta_rate_rad_s))
+        # the sign convention lives in Geometry alone (twin and allocator share it); these
+        # are Geometry.rates() and Geometry.lengths() written out
+        rate_b = r * theta_rate_rad_s
+        if rate_b > rate_max or rate_b < -rate_max:
+            rate_b = r * math.copysign(rate_max / r, theta_rate_rad_s)
             input_clipped = True
-        # the sign convention lives in Geometry alone (twin and allocator share it)
-        la, lb = g.lengths(g.theta0_rad + dtheta)
+        rate_a = -rate_b
+        d = r * dtheta
+        la, lb = length_a0 - d, length_b0 + d
         # Length terms of both muscles, eq. (9)-(18).
         # A length <= 0 has no model (L**(2/3), L**(-1/3)); beta or V <= 0 neither.
         if not (la > 0.0 and lb > 0.0):
             return self._safe
-        ba, phia, ga, psia, va, dva, _ = ma.terms(la, rate_a)
-        bb, phib, gb, psib, vb, dvb, _ = mb.terms(lb, rate_b)
+        ba, phia, ga, psia, va, dva, _ = self._model_a.terms(la, rate_a)
+        bb, phib, gb, psib, vb, dvb, _ = self._model_b.terms(lb, rate_b)
         if not (ba > 0.0 and bb > 0.0 and va > 0.0 and vb > 0.0):
             return self._safe
         ua, ub = ba * dva / va, bb * dvb / vb                                 # eq. (17)
         wa, wb = (phia - ua) / ba, (phib - ub) / bb                           # eq. (18)
-        psi = psia + psib
-        zeta = ma.zeta_pa
         # Each muscle's force interval: F >= F_min and 0 <= (F + gamma)/beta <= P_max.
-        pmax = lim.pressure_max_pa
-        lo_a, hi_a = max(lim.force_min_n, -ga), pmax * ba - ga
-        lo_b, hi_b = max(lim.force_min_n, -gb), pmax * bb - gb
+        lo_a = force_min if force_min >= -ga else -ga
+        lo_b = force_min if force_min >= -gb else -gb
+        hi_a, hi_b = pmax * ba - ga, pmax * bb - gb
         if hi_a < lo_a or hi_b < lo_b:
             input_clipped = True
-            hi_a, hi_b = max(hi_a, lo_a), max(hi_b, lo_b)
+            if hi_a < lo_a:
+                hi_a = lo_a
+            if hi_b < lo_b:
+                hi_b = lo_b
         # Torque first: T/r must lie in [lo_a - hi_b, hi_a - lo_b].
         t_ref = torque_nm
         torque_clipped = False
-        if abs(t_ref) > lim.torque_max_nm:
-            t_ref = math.copysign(lim.torque_max_nm, t_ref)
+        if t_ref > torque_max or t_ref < -torque_max:
+            t_ref = torque_max if t_ref > 0.0 else -torque_max
             torque_clipped = True
         d = t_ref / r
         if d > hi_a - lo_b:
             d, torque_clipped = hi_a - lo_b, True
         elif d < lo_a - hi_b:
             d, torque_clipped = lo_a - hi_b, True
-        fa_lo, fa_hi = max(lo_a, lo_b + d), min(hi_a, hi_b + d)
+        fa_lo, fa_hi = lo_b + d, hi_b + d
+        if lo_a > fa_lo:
+            fa_lo = lo_a
+        if hi_a < fa_hi:
+            fa_hi = hi_a
         if fa_hi < fa_lo:  # only by rounding after the torque clip
             fa_hi = fa_lo
         # K(F_a) = k0 + slope*F_a, eq. (16) with eq. (20).
         r2 = r * r
         slope = r2 * (wa + wb)
-        k0 = r2 * (zeta * (ua + ub) - psi + wa * ga + wb * (gb - d))
+        k0 = r2 * (zeta * (ua + ub) - (psia + psib) + wa * ga + wb * (gb - d))
         k_ref = stiffness_nm_per_rad
         stiffness_clipped = False
-        if k_ref < lim.stiffness_min_nm_per_rad:
-            k_ref, stiffness_clipped = lim.stiffness_min_nm_per_rad, True
-        elif k_ref > lim.stiffness_max_nm_per_rad:
-            k_ref, stiffness_clipped = lim.stiffness_max_nm_per_rad, True
+        if k_ref < k_min:
+            k_ref, stiffness_clipped = k_min, True
+        elif k_ref > k_max:
+            k_ref, stiffness_clipped = k_max, True
         k_at_lo, k_at_hi = k0 + slope * fa_lo, k0 + slope * fa_hi
-        degenerate = abs(wa + wb) < lim.degenerate_w
+        degenerate = -degenerate_w < wa + wb < degenerate_w
         if degenerate:
             fa = fa_lo
         else:
@@ -210,11 +245,14 @@ class Allocator:
             elif fa > fa_hi:
                 fa, stiffness_clipped = fa_hi, True
         fb = fa - d                                                           # eq. (20)
-        pa = min(max((fa + ga) / ba, 0.0), pmax)
-        pb = min(max((fb + gb) / bb, 0.0), pmax)
+        pa = (fa + ga) / ba
+        pa = 0.0 if not pa > 0.0 else pmax if pa > pmax else pa
+        pb = (fb + gb) / bb
+        pb = 0.0 if not pb > 0.0 else pmax if pb > pmax else pb
         # tuple.__new__ skips the NamedTuple's Python-level __new__ (a third of its cost)
-        return _new_tuple(Allocation, (fa, fb, pa, pb, r * d, k0 + slope * fa,
-                                       min(k_at_lo, k_at_hi), max(k_at_lo, k_at_hi),
+        if k_at_lo > k_at_hi:
+            k_at_lo, k_at_hi = k_at_hi, k_at_lo
+        return _new_tuple(Allocation, (fa, fb, pa, pb, r * d, k0 + slope * fa, k_at_lo, k_at_hi,
                                        torque_clipped, stiffness_clipped, degenerate,
                                        input_clipped))
 
