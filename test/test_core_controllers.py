@@ -174,7 +174,7 @@ def test_each_controller_runs_a_short_closed_loop(kind, bound):
     ref = 15.0 * np.sin(2 * np.pi * 2.2 * t)
     torque = np.empty(n)
     for k in range(n):
-        _, _, oa, ob, _ = loop.step(float(ref[k]), 60.0)
+        _, _, oa, ob = loop.step(float(ref[k]), 60.0)
         for o in (oa, ob):
             assert 0.0 <= o.pressure_cmd_pa <= P_MAX
         torque[k] = loop.twin.truth().torque_nm

@@ -8,11 +8,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from pam_actuator.core.experiment import run_scenario
+from pam_actuator.core.experiment import ClosedLoop, _initial_pressures, run_scenario
 from pam_actuator.core.metrics import (
     bandwidth_analysis, is_stable, lag_ms, scenario_metrics, sine_response, tracking)
 from pam_actuator.core.params import Settings
-from pam_actuator.core.scenarios import BUILTIN
+from pam_actuator.core.scenarios import BUILTIN, HandPhase
 
 DT = 1e-3
 
@@ -65,6 +65,35 @@ def test_run_logs_are_consistent():
     # the metrics are those of the log
     again = scenario_metrics(log, r.scenario.settle_s, DT)
     assert again['torque_nrmse'] == r.metrics['torque_nrmse']
+
+
+@pytest.mark.parametrize('name', ['fig7', 'gravity'])
+def test_the_observed_columns_are_what_the_period_by_period_loop_gives(name):
+    # run_scenario computes the torques and both stiffnesses over the whole log after the loop;
+    # here the same run, period by period, with the scalar calls the nodes make
+    sc = short(name, 1.0)
+    if name == 'gravity':        # the hand moves the free link within the second
+        sc = dataclasses.replace(sc, hand=(HandPhase(0.2, 0.8, 0.0, 0.3),))
+    log = run_scenario(sc).log
+    settings = Settings().replace(dict(sc.overrides))
+    loop = ClosedLoop(settings)
+    loop.twin.reset(*_initial_pressures(loop, log['torque_ref_nm'][0],
+                                        log['stiffness_ref_nm_per_rad'][0]))
+    expected = {key: [] for key in ('torque_nm', 'stiffness_est_nm_per_rad',
+                                    'stiffness_true_nm_per_rad', 'torque_true_nm')}
+    for k in range(len(log['time_s'])):
+        loop.twin.external_torque_nm = log['external_torque_nm'][k]
+        m, _, _, _ = loop.step(float(log['torque_ref_nm'][k]),
+                               float(log['stiffness_ref_nm_per_rad'][k]))
+        truth = loop.twin.truth()
+        expected['torque_nm'].append(loop.geometry.torque(m.force_a_n, m.force_b_n))
+        expected['stiffness_est_nm_per_rad'].append(
+            loop.allocator.stiffness_estimate(m.pressure_a_pa, m.pressure_b_pa, m.theta_rad))
+        expected['stiffness_true_nm_per_rad'].append(truth.stiffness_nm_per_rad)
+        expected['torque_true_nm'].append(truth.torque_nm)
+    assert np.ptp(log['theta_rad']) > (0.05 if name == 'gravity' else -1.0)   # it moved
+    for key, values in expected.items():
+        np.testing.assert_allclose(log[key], values, rtol=1e-13, atol=1e-9, err_msg=key)
 
 
 def test_unstable_gains_are_flagged_not_stable():

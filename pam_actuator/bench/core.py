@@ -137,8 +137,9 @@ def offline_realtime_factor(scenario: str = 'fig7', duration_s: float | None = N
                             settings: Settings | None = None) -> dict:
     """Simulated seconds per wall second of :func:`~pam_actuator.core.experiment.run_scenario`.
 
-    The loop alone is timed, between the first and the last progress report of the run (the
-    set-up before and the metrics after are not part of the loop).  Also returns the factor
+    The loop is timed from the first progress report of the run (before the first period) to
+    the last (once the log is complete, its observed columns included); the set-up before and
+    the metrics after are not part of it.  Also returns the factor
     on this process's CPU time (``offline_realtime_factor_cpu``: what the code costs, without
     the time a loaded machine gives to others) and the wall time of the whole run including
     set-up and metrics, s.
@@ -159,8 +160,9 @@ def offline_realtime_factor(scenario: str = 'fig7', duration_s: float | None = N
     start = clock()
     result = run_scenario(sc, settings, progress=lambda f: marks.append((f, clock(), cpu())))
     wall = clock() - start
-    # the last report (1.0) comes after the metrics; the one before it is the last loop report
-    (f0, t0, c0), (f1, t1, c1) = marks[0], marks[-2]
+    # the first report comes before the first period, the last (1.0) once the log is complete
+    # (its observed columns computed); the metrics come after it
+    (f0, t0, c0), (f1, t1, c1) = marks[0], marks[-1]
     simulated = (f1 - f0) * sc.duration_s
     return {'offline_realtime_factor': simulated / (t1 - t0) if t1 > t0 else float('nan'),
             'offline_realtime_factor_cpu': simulated / (c1 - c0) if c1 > c0 else float('nan'),

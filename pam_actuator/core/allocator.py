@@ -272,10 +272,11 @@ class Allocator:
 
 
 def stiffness_estimate(geometry: Geometry, model_a: MuscleModel, model_b: MuscleModel,
-                       pressure_a_pa: float, pressure_b_pa: float, theta_rad: float) -> float:
+                       pressure_a_pa, pressure_b_pa, theta_rad):
     """Joint stiffness of eq. (6) with dF/dL of eq. (10) at measured pressures, N m/rad.
 
-    This is what the paper plots as "estimated stiffness".
+    This is what the paper plots as "estimated stiffness".  Pressures (Pa) and the angle (rad)
+    are floats, or numpy arrays of samples (the offline loop computes it over its log).
     """
     la, lb = geometry.lengths(theta_rad)
     return geometry.stiffness(model_a.dforce_dlength(pressure_a_pa, la),

@@ -8,10 +8,13 @@ Per control period (the same order as the node suite in lockstep mode):
 3. the allocator turns the torque and stiffness references into force references at the
    measured angle (eq. 16-20);
 4. each force controller computes its pressure command (eq. 28, or a baseline);
-5. the stiffness estimate of eq. (6) is computed from the measured pressures;
-6. the twin applies the commands for one period.
+5. the twin applies the commands for one period.
 
-The controller and allocator objects are the very ones the ROS nodes wrap.
+The controller and allocator objects are the very ones the ROS nodes wrap.  What the loop only
+observes (the stiffness estimate of eq. 6 from the measured pressures, as the allocator node
+publishes it; the twin's true stiffness; the torques) feeds nothing back, so
+:func:`run_scenario` computes it after the loop, over the whole log at once, with the same
+functions.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .allocator import Allocator
+from .allocator import Allocator, stiffness_estimate
 from .controllers import ForceController
 from .filters import Differentiator
 from .metrics import bandwidth_analysis, is_stable, scenario_metrics
@@ -70,7 +73,7 @@ class ClosedLoop:
         self.geometry = self.allocator.geometry
 
     def step(self, torque_ref_nm: float, stiffness_ref_nm_per_rad: float) -> tuple:
-        """One period; returns (measurement, allocation, output a, output b, stiffness est.)."""
+        """One period; returns (measurement, allocation, output a, output b)."""
         m = self.twin.read()
         theta_rate = self.velocity.step(m.theta_rad)
         alloc = self.allocator.step(torque_ref_nm, stiffness_ref_nm_per_rad, m.theta_rad,
@@ -79,9 +82,8 @@ class ClosedLoop:
         ra, rb = self.geometry.rates(theta_rate)
         out_a = self.controller_a.step(alloc.force_a_n, m.force_a_n, m.pressure_a_pa, la, ra)
         out_b = self.controller_b.step(alloc.force_b_n, m.force_b_n, m.pressure_b_pa, lb, rb)
-        k_est = self.allocator.stiffness_estimate(m.pressure_a_pa, m.pressure_b_pa, m.theta_rad)
         self.twin.step(out_a.pressure_cmd_pa, out_b.pressure_cmd_pa)
-        return m, alloc, out_a, out_b, k_est
+        return m, alloc, out_a, out_b
 
 
 @dataclass
@@ -129,7 +131,7 @@ def run_scenario(scenario: Scenario, settings: Settings | None = None,
         float(stiffness_ref[0]))
     loop.twin.reset(pa0, pb0)
     hand = scenario.hand
-    twin, geometry, step = loop.twin, loop.geometry, loop.step
+    twin, step = loop.twin, loop.step
     report_every = max(1, n // 50)
     # The loop runs on plain floats and appends one tuple per period: numpy scalars from
     # indexing the reference arrays would make every step's arithmetic numpy arithmetic, and
@@ -151,18 +153,20 @@ def run_scenario(scenario: Scenario, settings: Settings | None = None,
         if gravity:
             tr = torque_refs[k] = hold_nm * math.cos(twin.read_angle() - horizontal_rad)
         kr = stiffness_refs[k]
-        m, alloc, oa, ob, k_est = step(tr, kr)
-        truth = twin.truth()
-        append((m.time_s, tr, geometry.torque(m.force_a_n, m.force_b_n), kr,
-                k_est, truth.stiffness_nm_per_rad, alloc.force_a_n, m.force_a_n,
-                alloc.force_b_n, m.force_b_n, m.pressure_a_pa, m.pressure_b_pa,
-                oa.pressure_cmd_pa, ob.pressure_cmd_pa, m.theta_rad, truth.torque_nm,
-                twin.external_torque_nm, float(alloc.saturated or oa.saturated or ob.saturated)))
+        m, alloc, oa, ob = step(tr, kr)
+        # the twin's true state after the step, as truth() reports it
+        true_pa, true_pb = twin.pressures_pa
+        true_fa, true_fb = twin.forces_n
+        append((m.time_s, tr, kr, alloc.force_a_n, m.force_a_n, alloc.force_b_n, m.force_b_n,
+                m.pressure_a_pa, m.pressure_b_pa, oa.pressure_cmd_pa, ob.pressure_cmd_pa,
+                m.theta_rad, twin.external_torque_nm,
+                float(alloc.saturated or oa.saturated or ob.saturated),
+                twin.theta_rad, true_pa, true_pb, true_fa, true_fb))
         if progress is not None and k % report_every == 0:
             progress(k / n)
-    rows = np.array(rows, dtype=float).reshape(n, len(LOG_KEYS))
-    log = {key: rows[:, i] for i, key in enumerate(LOG_KEYS)}
-    log['saturated'] = log['saturated'] > 0.5
+    log = _log_from_rows(np.array(rows, dtype=float).reshape(n, len(_ROW_KEYS)), loop)
+    if progress is not None:
+        progress(1.0)
     metrics = scenario_metrics(log, scenario.settle_s, dt)
     if scenario.bandwidth:
         bw = scenario.bandwidth
@@ -179,9 +183,32 @@ def run_scenario(scenario: Scenario, settings: Settings | None = None,
         metrics.update(posture_drift(log, scenario))
     metrics['controller'] = settings['controller.type']
     metrics['rate_hz'] = settings['controller.rate_hz']
-    if progress is not None:
-        progress(1.0)
     return Result(scenario, settings, log, metrics)
+
+
+#: Columns of the loop's per-period rows; the true_* ones are the twin's state after the step.
+_ROW_KEYS = ('time_s', 'torque_ref_nm', 'stiffness_ref_nm_per_rad', 'force_ref_a_n',
+             'force_a_n', 'force_ref_b_n', 'force_b_n', 'pressure_a_pa', 'pressure_b_pa',
+             'pressure_cmd_a_pa', 'pressure_cmd_b_pa', 'theta_rad', 'external_torque_nm',
+             'saturated', 'true_theta_rad', 'true_pressure_a_pa', 'true_pressure_b_pa',
+             'true_force_a_n', 'true_force_b_n')
+
+
+def _log_from_rows(rows: np.ndarray, loop: ClosedLoop) -> dict[str, np.ndarray]:
+    """The log (:data:`LOG_KEYS`) from the loop's rows, the observed quantities computed over
+    all samples at once (row k: the sample read before step k, the truth after it)."""
+    cols = {key: rows[:, i] for i, key in enumerate(_ROW_KEYS)}
+    geometry, twin = loop.geometry, loop.twin
+    log = {key: cols[key] for key in LOG_KEYS if key in cols}
+    log['torque_nm'] = geometry.torque(cols['force_a_n'], cols['force_b_n'])        # eq. (4)
+    log['stiffness_est_nm_per_rad'] = stiffness_estimate(                        # eq. (6)
+        geometry, loop.allocator.model_a, loop.allocator.model_b, cols['pressure_a_pa'],
+        cols['pressure_b_pa'], cols['theta_rad'])
+    log['stiffness_true_nm_per_rad'] = twin.intrinsic_stiffness(
+        cols['true_theta_rad'], cols['true_pressure_a_pa'], cols['true_pressure_b_pa'])
+    log['torque_true_nm'] = geometry.torque(cols['true_force_a_n'], cols['true_force_b_n'])
+    log['saturated'] = cols['saturated'] > 0.5
+    return {key: log[key] for key in LOG_KEYS}
 
 
 def _hand_torque(hand, t: float, theta: float, theta_rate: float) -> float:

@@ -801,7 +801,7 @@ class SupervisedLoop:
             self.twin.step(*cmd)
         else:
             self._checked.sample = m
-            _, _, out_a, out_b, _ = self.loop.step(torque_ref_nm, stiffness_ref_nm_per_rad)
+            _, _, out_a, out_b = self.loop.step(torque_ref_nm, stiffness_ref_nm_per_rad)
             cmd = (out_a.pressure_cmd_pa, out_b.pressure_cmd_pa)
         self._cmd = cmd
         return m, new, cmd

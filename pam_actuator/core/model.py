@@ -349,15 +349,11 @@ class MuscleModel:
         return ((self.zeta_pa - pressure_pa) / (c[14] + x * (c[15] + x * (c[16] + x * c[17])))
                 * (c[15] + x * (2.0 * c[16] + x * 3.0 * c[17])))
 
-    def dforce_dlength(self, pressure_pa: float, length_m: float) -> float:
-        """dF/dL = P*Phi + (dP/dL)*beta - Psi, eq. (9)-(10), N/m."""
-        last = self._memo[0]
-        if length_m == last[0]:
-            # the last terms() call was at this length (the allocator's, in the same period):
-            # its length terms do not depend on the rate
-            beta, phi, _, psi, volume, dvolume, _ = last[2]
-            return (pressure_pa * phi + (self.zeta_pa - pressure_pa) / volume * dvolume * beta
-                    - psi)
+    def dforce_dlength(self, pressure_pa, length_m):
+        """dF/dL = P*Phi + (dP/dL)*beta - Psi, eq. (9)-(10), N/m.
+
+        Pressure (Pa) and length (m) are floats, or numpy arrays (a log's samples).
+        """
         c = self._c
         x = length_m
         c2, c7, c8 = c[2], c[7], c[8]

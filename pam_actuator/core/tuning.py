@@ -77,7 +77,7 @@ def oscillation_growth(settings: Settings, kp: float, torque_nm: float = 0.0,
     err = np.empty(n)
     for k in range(n):
         tr = torque_nm + (step_nm if k >= k_step else 0.0)
-        m, alloc, _, _, _ = loop.step(tr, stiffness_nm_per_rad)
+        m, alloc, _, _ = loop.step(tr, stiffness_nm_per_rad)
         err[k] = alloc.force_a_n - m.force_a_n
     # compare the oscillation right after the step with that at the end, noise floor removed
     q = max(8, int(round(0.25 / loop.dt_s)))

@@ -363,26 +363,26 @@ class Twin:
         ))
 
     def true_stiffness(self) -> float:
+        """Intrinsic joint stiffness -dT/dtheta of the twin now, N m/rad (see
+        :meth:`intrinsic_stiffness`)."""
+        return self.intrinsic_stiffness(self.theta_rad, self._pressure_a, self._pressure_b)
+
+    def intrinsic_stiffness(self, theta_rad, pressure_a_pa, pressure_b_pa):
         """Intrinsic joint stiffness -dT/dtheta of the twin at constant air mass, N m/rad.
 
         eq. (6) with the twin's true constants and the gas law ``dP/dL = -n P_abs V'/V``
-        (what a perturbation faster than the valve feels).
+        (what a perturbation faster than the valve feels), at a joint angle (rad) and true
+        pressures (Pa): floats, or numpy arrays of samples (the offline loop's log).
         """
         c = self.config
         g = self.geometry
-        la, lb = g.lengths(self.theta_rad)
-        # terms() at the lengths and rates of the last substep: usually its last result again
-        rate = g.pulley_radius_m * self.theta_rate_rad_s
-        beta_a, phi_a, _, psi_a, vol_a, dvol_a, _ = self.muscle_a.terms(la, -rate)
-        beta_b, phi_b, _, psi_b, vol_b, dvol_b, _ = self.muscle_b.terms(lb, rate)
+        la, lb = g.lengths(theta_rad)
         npoly, atm = c.polytropic_index, c.atmosphere_pa
         total = 0.0
-        p = self._pressure_a
-        dp_dl = -npoly * (p + atm) * dvol_a / vol_a
-        total += p * phi_a + dp_dl * beta_a - psi_a
-        p = self._pressure_b
-        dp_dl = -npoly * (p + atm) * dvol_b / vol_b
-        total += p * phi_b + dp_dl * beta_b - psi_b
+        for m, length, p in ((self.muscle_a, la, pressure_a_pa),
+                             (self.muscle_b, lb, pressure_b_pa)):
+            dp_dl = -npoly * (p + atm) * m.dvolume(length) / m.volume(length)
+            total = total + (p * m.phi(length) + dp_dl * m.beta(length) - m.psi(length))
         return g.pulley_radius_m ** 2 * total
 
     def truth(self) -> TrueState:
@@ -396,3 +396,8 @@ class Twin:
     def pressures_pa(self) -> tuple[float, float]:
         """True valve pressures (Pa)."""
         return self._pressure_a, self._pressure_b
+
+    @property
+    def forces_n(self) -> tuple[float, float]:
+        """True muscle forces (N) at the end of the last step."""
+        return self._forces
