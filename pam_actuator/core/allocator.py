@@ -162,13 +162,13 @@ class Allocator:
         Allocation
             Never NaN.  Non-finite inputs raise ``ValueError`` naming the input.
         """
-        # x * 0.0 is 0.0 for every finite x and NaN for +-inf and NaN: one test for all four
-        if not (torque_nm * 0.0 + stiffness_nm_per_rad * 0.0 + theta_rad * 0.0
-                + theta_rate_rad_s * 0.0 == 0.0):
+        isfinite = math.isfinite
+        if not (isfinite(torque_nm) and isfinite(stiffness_nm_per_rad) and isfinite(theta_rad)
+                and isfinite(theta_rate_rad_s)):
             for name, value in (('torque_nm', torque_nm),
                                 ('stiffness_nm_per_rad', stiffness_nm_per_rad),
                                 ('theta_rad', theta_rad), ('theta_rate_rad_s', theta_rate_rad_s)):
-                if not math.isfinite(value):
+                if not isfinite(value):
                     raise ValueError(f'allocator input {name} = {value!r}: must be finite')
         (r, theta0, length_a0, length_b0, angle_max, rate_max, force_min, pmax, torque_max,
          k_min, k_max, degenerate_w, zeta) = self._constants
