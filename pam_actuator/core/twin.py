@@ -189,6 +189,12 @@ class Twin:
             1.0 - math.exp(-h / config.valve_time_constant_b_s),
             config.substeps, config.link_locked, config.inertia_kgm2, config.dt_s)
         self._angle_quantum_rad = 2.0 * math.pi / config.encoder_counts_per_rev
+        # the free link's: damping, gravity torque at horizontal (N m), end stops, Coulomb
+        self._link_constants = (
+            config.joint_damping_nms_per_rad, config.gravity_moment_kgm * config.gravity_mps2,
+            config.horizontal_angle_rad, config.joint_limit_rad,
+            config.end_stop_stiffness_nm_per_rad, config.end_stop_damping_nms_per_rad,
+            config.joint_coulomb_nm)
         #: Supply pressure now, Pa; starts at ``config.supply_pressure_pa`` and may be lowered
         #: at run time (supply loss, see core.faults).  ``reset()`` leaves it alone.
         self.supply_pressure_pa = config.supply_pressure_pa
@@ -303,18 +309,14 @@ class Twin:
         self.time_s = round(time_s / dt) * dt
 
     def _step_link(self, muscle_torque: float, h: float, inertia: float) -> None:
-        c = self.config
+        (damping, gravity_nm, horizontal, lim, stop_k, stop_d, tc) = self._link_constants
         th, om = self.theta_rad, self.theta_rate_rad_s
-        torque = (muscle_torque + self.external_torque_nm - c.joint_damping_nms_per_rad * om
-                  - c.gravity_moment_kgm * c.gravity_mps2 * math.cos(th - c.horizontal_angle_rad))
-        lim = c.joint_limit_rad
+        torque = (muscle_torque + self.external_torque_nm - damping * om
+                  - gravity_nm * math.cos(th - horizontal))
         if th > lim:
-            torque -= (c.end_stop_stiffness_nm_per_rad * (th - lim)
-                       + c.end_stop_damping_nms_per_rad * om)
+            torque -= stop_k * (th - lim) + stop_d * om
         elif th < -lim:
-            torque -= (c.end_stop_stiffness_nm_per_rad * (th + lim)
-                       + c.end_stop_damping_nms_per_rad * om)
-        tc = c.joint_coulomb_nm
+            torque -= stop_k * (th + lim) + stop_d * om
         if om == 0.0 and abs(torque) <= tc:
             return                                           # sticking (Karnopp)
         if om == 0.0:
