@@ -20,6 +20,7 @@ functions.
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -133,9 +134,11 @@ def run_scenario(scenario: Scenario, settings: Settings | None = None,
     hand = scenario.hand
     twin, step = loop.twin, loop.step
     report_every = max(1, n // 50)
-    # The loop runs on plain floats and appends one tuple per period: numpy scalars from
-    # indexing the reference arrays would make every step's arithmetic numpy arithmetic, and
-    # a row assignment into an array costs more than the tuple.  Same values, same results.
+    # The loop runs on plain floats and packs one row of doubles per period into a buffer
+    # that becomes the log array without a copy: numpy scalars from indexing the reference
+    # arrays would make every step's arithmetic numpy arithmetic, a row assignment into an
+    # array costs more than the packing, and so does numpy's conversion of a list of tuples
+    # (0.75 us per row of 19).  Same values, same results.
     torque_refs, stiffness_refs = torque_ref.tolist(), stiffness_ref.tolist()
     if gravity:
         tw = settings.section('twin')
@@ -143,8 +146,9 @@ def run_scenario(scenario: Scenario, settings: Settings | None = None,
         hold_nm = ((tw['link_mass_kg'] * tw['link_length_m'] / 2.0
                     + tw['tip_mass_kg'] * tw['link_length_m']) * tw['gravity_mps2'])
         horizontal_rad = tw['horizontal_angle_rad']
-    rows = []
-    append = rows.append
+    row = struct.Struct(f'{len(_ROW_KEYS)}d')
+    rows = bytearray(row.size * n)
+    pack, size, at = row.pack_into, row.size, 0
     for k in range(n):
         if hand:
             twin.external_torque_nm = _hand_torque(hand, k * dt, twin.theta_rad,
@@ -157,14 +161,15 @@ def run_scenario(scenario: Scenario, settings: Settings | None = None,
         # the twin's true state after the step, as truth() reports it
         true_pa, true_pb = twin.pressures_pa
         true_fa, true_fb = twin.forces_n
-        append((m.time_s, tr, kr, alloc.force_a_n, m.force_a_n, alloc.force_b_n, m.force_b_n,
-                m.pressure_a_pa, m.pressure_b_pa, oa.pressure_cmd_pa, ob.pressure_cmd_pa,
-                m.theta_rad, twin.external_torque_nm,
-                float(alloc.saturated or oa.saturated or ob.saturated),
-                twin.theta_rad, true_pa, true_pb, true_fa, true_fb))
+        pack(rows, at, m.time_s, tr, kr, alloc.force_a_n, m.force_a_n, alloc.force_b_n,
+             m.force_b_n, m.pressure_a_pa, m.pressure_b_pa, oa.pressure_cmd_pa,
+             ob.pressure_cmd_pa, m.theta_rad, twin.external_torque_nm,
+             alloc.saturated or oa.saturated or ob.saturated,            # a bool packs as 0/1
+             twin.theta_rad, true_pa, true_pb, true_fa, true_fb)
+        at += size
         if progress is not None and k % report_every == 0:
             progress(k / n)
-    log = _log_from_rows(np.array(rows, dtype=float).reshape(n, len(_ROW_KEYS)), loop)
+    log = _log_from_rows(np.frombuffer(rows, dtype=float).reshape(n, len(_ROW_KEYS)), loop)
     if progress is not None:
         progress(1.0)
     metrics = scenario_metrics(log, scenario.settle_s, dt)
