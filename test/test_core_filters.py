@@ -9,7 +9,7 @@ from hypothesis import assume, given, settings, strategies as st
 from scipy import signal
 
 from pam_actuator.core.filters import (
-    Biquad, Differentiator, derivative_tf, leadlag_tf, lowpass_tf, pid_tf, tustin)
+    Biquad, Differentiator, FirstOrder, derivative_tf, leadlag_tf, lowpass_tf, pid_tf, tustin)
 
 #: (kp, ti_s, td_s, xi, alpha) of C(s), eq. (31): the defaults and the edges of its constraints.
 LEADLAG_GAINS = [
@@ -162,6 +162,24 @@ def test_state_save_and_restore_repeats_a_step():
     y1 = f.step(3.0)
     f.state = saved
     assert f.step(3.0) == y1
+
+
+@pytest.mark.parametrize('tf', [lowpass_tf(0.005), derivative_tf(0.002),
+                                leadlag_tf(1.5, 0.02, 0.0, 1.0, 0.0)], ids=['lowpass', 'ds', 'C'])
+def test_a_first_order_filter_is_a_first_order_biquad_to_the_last_bit(tf):
+    fast = Biquad.from_tf(*tf, 1e-3)
+    assert type(fast) is FirstOrder              # from_tf picks it for order <= 1
+    full = Biquad(*tustin(*tf, 1e-3))
+    for f in (fast, full):
+        f.reset(0.3)
+    x = SIGNALS['random'] * 1e3
+    assert run(fast, x).tolist() == run(full, x).tolist()
+    assert type(Biquad.from_tf(*pid_tf(*PID_GAINS[0]), 1e-3)) is Biquad
+
+
+def test_first_order_refuses_a_second_order_filter():
+    with pytest.raises(ValueError, match='len\\(a\\) <= 2'):
+        FirstOrder([1.0, 0.2, 0.1], [1.0, 0.1])
 
 
 def test_biquad_refuses_higher_order():

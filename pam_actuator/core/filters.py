@@ -16,7 +16,7 @@ from typing import Sequence
 import numpy as np
 from numpy.polynomial import polynomial as _poly
 
-__all__ = ['Biquad', 'tustin', 'leadlag_tf', 'pid_tf', 'lowpass_tf', 'derivative_tf',
+__all__ = ['Biquad', 'FirstOrder', 'tustin', 'leadlag_tf', 'pid_tf', 'lowpass_tf', 'derivative_tf',
            'Differentiator']
 
 
@@ -123,8 +123,12 @@ class Biquad:
 
     @classmethod
     def from_tf(cls, num, den, dt_s: float) -> 'Biquad':
-        """Tustin-discretised num(s)/den(s) at ``dt_s``."""
-        return cls(*tustin(num, den, dt_s))
+        """Tustin-discretised num(s)/den(s) at ``dt_s`` (a :class:`FirstOrder` when its order is
+        at most 1)."""
+        b, a = tustin(num, den, dt_s)
+        if cls is Biquad and len(b) <= 2 and len(a) <= 2:
+            return FirstOrder(b, a)
+        return cls(b, a)
 
     def reset(self, steady_input: float = 0.0) -> None:
         """Clear the state, or set it to the steady state for a constant input."""
@@ -149,6 +153,28 @@ class Biquad:
     @state.setter
     def state(self, value: tuple[float, float]) -> None:
         self.s1, self.s2 = value
+
+
+class FirstOrder(Biquad):
+    """A :class:`Biquad` whose ``b2`` and ``a2`` are 0: the same filter, with the update of
+    ``s2`` (always 0) left out of :meth:`step`.
+
+    The low-passes and differentiators of the control loop are first order and run several
+    times per period; the second-order update costs them a third more.
+    """
+
+    __slots__ = ()
+
+    def __init__(self, b: Sequence[float], a: Sequence[float]) -> None:
+        super().__init__(b, a)
+        if self.b2 != 0.0 or self.a2 != 0.0:
+            raise ValueError('FirstOrder needs len(a) <= 2 and len(b) <= 2')
+
+    def step(self, x: float) -> float:
+        """Filter one sample."""
+        y = self.b0 * x + self.s1
+        self.s1 = self.b1 * x - self.a1 * y
+        return y
 
 
 class Differentiator:
