@@ -171,8 +171,8 @@ class Twin:
     _NOISE_BLOCK = 4096
 
     def __init__(self, config: TwinConfig) -> None:
-        self.config = config
-        self.geometry = config.geometry
+        self._config = config
+        self._geometry = config.geometry
         vs = config.friction_smoothing_mps
         self.muscle_a = MuscleModel(config.muscle_a, vs)
         self.muscle_b = MuscleModel(config.muscle_b, vs)
@@ -189,6 +189,8 @@ class Twin:
             1.0 - math.exp(-h / config.valve_time_constant_b_s),
             config.substeps, config.link_locked, config.inertia_kgm2, config.dt_s)
         self._angle_quantum_rad = 2.0 * math.pi / config.encoder_counts_per_rev
+        self._sensor_constants = (config.force_bias_a_n, config.force_bias_b_n,
+                                  config.force_noise_n, config.pressure_noise_pa)
         # the free link's: damping, gravity torque at horizontal (N m), end stops, Coulomb
         self._link_constants = (
             config.joint_damping_nms_per_rad, config.gravity_moment_kgm * config.gravity_mps2,
@@ -205,6 +207,16 @@ class Twin:
     def from_settings(cls, settings) -> 'Twin':
         """Twin from :class:`~pam_actuator.core.params.Settings`."""
         return cls(TwinConfig.from_settings(settings))
+
+    @property
+    def config(self) -> TwinConfig:
+        """The twin's true parameters (read-only: step() uses constants taken from them)."""
+        return self._config
+
+    @property
+    def geometry(self) -> Geometry:
+        """The joint's true geometry (read-only)."""
+        return self._geometry
 
     def reset(self, pressure_a_pa: float = 0.0, pressure_b_pa: float = 0.0) -> None:
         """Back to the initial state (time 0, link at rest, given pressures), re-seeding noise."""
@@ -259,12 +271,15 @@ class Twin:
         terms_a, terms_b = self.muscle_a.terms, self.muscle_b.terms
         pa, pb = self._pressure_a, self._pressure_b
         theta, time_s = self.theta_rad, self.time_s
+        fresh = True
         for _ in range(substeps):
-            d = r * (theta - theta0)
-            la, lb = length_a0 - d, length_b0 + d             # eq. (3), Geometry.lengths
-            rate = r * self.theta_rate_rad_s                  # L_b' = +rate, L_a' = -rate
-            beta_a, _, gamma_a, _, vol_a, dvol_a, _ = terms_a(la, -rate)
-            beta_b, _, gamma_b, _, vol_b, dvol_b, _ = terms_b(lb, rate)
+            if fresh:
+                d = r * (theta - theta0)
+                la, lb = length_a0 - d, length_b0 + d         # eq. (3), Geometry.lengths
+                rate = r * self.theta_rate_rad_s              # L_b' = +rate, L_a' = -rate
+                beta_a, _, gamma_a, _, vol_a, dvol_a, _ = terms_a(la, -rate)
+                beta_b, _, gamma_b, _, vol_b, dvol_b, _ = terms_b(lb, rate)
+                fresh = not locked         # a locked link's lengths stay for the period
             if n_delay:
                 target_a, target_b = delay_a[i], delay_b[i]
                 delay_a[i], delay_b[i] = cmd_a, cmd_b
@@ -346,7 +361,7 @@ class Twin:
 
     def read(self) -> Measurement:
         """One sensor sample at the present time."""
-        c = self.config
+        bias_a, bias_b, force_noise, pressure_noise = self._sensor_constants
         fa, fb = self._forces
         i = self._noise_i
         noise = self._noise
@@ -355,13 +370,14 @@ class Twin:
             n_fa, n_fb, n_pa, n_pb = noise[i], noise[i + 1], noise[i + 2], noise[i + 3]
         else:
             n_fa, n_fb, n_pa, n_pb = self._gauss(), self._gauss(), self._gauss(), self._gauss()
+        q = self._angle_quantum_rad
         return _new_tuple(Measurement, (
             self.time_s,
-            self.read_angle(),
-            fa + c.force_bias_a_n + c.force_noise_n * n_fa,
-            fb + c.force_bias_b_n + c.force_noise_n * n_fb,
-            self._pressure_a + c.pressure_noise_pa * n_pa,
-            self._pressure_b + c.pressure_noise_pa * n_pb,
+            round(self.theta_rad / q) * q,                    # read_angle()
+            fa + bias_a + force_noise * n_fa,
+            fb + bias_b + force_noise * n_fb,
+            self._pressure_a + pressure_noise * n_pa,
+            self._pressure_b + pressure_noise * n_pb,
         ))
 
     def true_stiffness(self) -> float:
