@@ -21,6 +21,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numpy as np
+
 from .geometry import Geometry
 from .model import MuscleModel, MuscleParams
 
@@ -272,7 +274,8 @@ class Allocator:
 
 
 def stiffness_estimate(geometry: Geometry, model_a: MuscleModel, model_b: MuscleModel,
-                       pressure_a_pa, pressure_b_pa, theta_rad):
+                       pressure_a_pa: float | np.ndarray, pressure_b_pa: float | np.ndarray,
+                       theta_rad: float | np.ndarray) -> float | np.ndarray:
     """Joint stiffness of eq. (6) with dF/dL of eq. (10) at measured pressures, N m/rad.
 
     This is what the paper plots as "estimated stiffness".  Pressures (Pa) and the angle (rad)

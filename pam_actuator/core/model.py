@@ -349,7 +349,8 @@ class MuscleModel:
         return ((self.zeta_pa - pressure_pa) / (c[14] + x * (c[15] + x * (c[16] + x * c[17])))
                 * (c[15] + x * (2.0 * c[16] + x * 3.0 * c[17])))
 
-    def dforce_dlength(self, pressure_pa, length_m):
+    def dforce_dlength(self, pressure_pa: float | np.ndarray,
+                       length_m: float | np.ndarray) -> float | np.ndarray:
         """dF/dL = P*Phi + (dP/dL)*beta - Psi, eq. (9)-(10), N/m.
 
         Pressure (Pa) and length (m) are floats, or numpy arrays (a log's samples).

@@ -385,7 +385,8 @@ class Twin:
         :meth:`intrinsic_stiffness`)."""
         return self.intrinsic_stiffness(self.theta_rad, self._pressure_a, self._pressure_b)
 
-    def intrinsic_stiffness(self, theta_rad, pressure_a_pa, pressure_b_pa):
+    def intrinsic_stiffness(self, theta_rad: float | np.ndarray, pressure_a_pa: float | np.ndarray,
+                            pressure_b_pa: float | np.ndarray) -> float | np.ndarray:
         """Intrinsic joint stiffness -dT/dtheta of the twin at constant air mass, N m/rad.
 
         eq. (6) with the twin's true constants and the gas law ``dP/dL = -n P_abs V'/V``
