@@ -27,7 +27,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .allocator import Allocator, stiffness_estimate
-from .controllers import ForceController
+from .controllers import ControllerConfig, ForceController
 from .filters import Differentiator
 from .metrics import bandwidth_analysis, is_stable, scenario_metrics
 from .params import Settings
@@ -67,8 +67,12 @@ class ClosedLoop:
         self.settings = settings
         self.twin = Twin.from_settings(settings)
         self.allocator = Allocator.from_settings(settings)
-        self.controller_a = ForceController.from_settings(settings, 'a')
-        self.controller_b = ForceController.from_settings(settings, 'b')
+        # The controllers share the allocator's models of the muscles (the same constants from
+        # the same settings): a model keeps its last terms(), and the controller asks for them
+        # at the (L, L') the allocator just used.
+        config = ControllerConfig.from_settings(settings)
+        self.controller_a = ForceController(config, self.allocator.model_a)
+        self.controller_b = ForceController(config, self.allocator.model_b)
         self.dt_s = 1.0 / settings['controller.rate_hz']
         self.velocity = Differentiator(settings['controller.rate_filter_s'], self.dt_s)
         self.geometry = self.allocator.geometry
