@@ -2,8 +2,9 @@
 """Speed of the offline closed loop at 1 kHz: simulated seconds per wall second, one core.
 
 Runs a scenario (fig7 by default) through ``core.experiment.run_scenario`` ``--repeat`` times
-and prints the loop's real-time factor (between its first and last progress report: set-up
-and metrics excluded), the microseconds per control period, and the wall time of the whole
+and prints the loop's real-time factor (from its first progress report, before the first
+period, to its last, once the log is complete: set-up and metrics excluded, the log's
+post-pass included), the microseconds per control period, and the wall time of the whole
 run; the median and the best of the repeats (the best is what the machine can do, the median
 includes other load).  Also the per-step medians of the controller, allocator and twin.
 
