@@ -187,12 +187,14 @@ class Twin:
             config.valve_slew_pa_per_s * h, config.atmosphere_pa, config.polytropic_index,
             1.0 - math.exp(-h / config.valve_time_constant_a_s),
             1.0 - math.exp(-h / config.valve_time_constant_b_s),
-            config.substeps, config.link_locked, config.inertia_kgm2, config.dt_s)
+            config.substeps, config.link_locked, config.dt_s)
         self._angle_quantum_rad = 2.0 * math.pi / config.encoder_counts_per_rev
         self._sensor_constants = (config.force_bias_a_n, config.force_bias_b_n,
                                   config.force_noise_n, config.pressure_noise_pa)
-        # the free link's: damping, gravity torque at horizontal (N m), end stops, Coulomb
+        # the free link's: substep, inertia, damping, gravity torque at horizontal (N m), end
+        # stops, Coulomb friction
         self._link_constants = (
+            h, config.inertia_kgm2,
             config.joint_damping_nms_per_rad, config.gravity_moment_kgm * config.gravity_mps2,
             config.horizontal_angle_rad, config.joint_limit_rad,
             config.end_stop_stiffness_nm_per_rad, config.end_stop_damping_nms_per_rad,
@@ -253,7 +255,7 @@ class Twin:
         Non-finite commands are treated as 0 Pa (the valve electronics' safe reading).
         """
         (h, r, length_a0, length_b0, theta0, p_top, slew, atm, npoly, keep_a, keep_b,
-         substeps, locked, inertia, dt) = self._step_constants
+         substeps, locked, dt) = self._step_constants
         # a valve cannot fill above its present supply; it bleeds down toward it at its own lag
         supply = self.supply_pressure_pa
         p_fill = p_top if p_top < supply else supply
@@ -314,7 +316,7 @@ class Twin:
             fa = fa if fa > 0.0 else 0.0                      # cables only pull
             fb = fb if fb > 0.0 else 0.0
             if not locked:
-                self._step_link(r * (fa - fb), h, inertia)
+                self._step_link(r * (fa - fb))
                 theta = self.theta_rad
             time_s += h
         self._pressure_a, self._pressure_b = pa, pb
@@ -323,8 +325,10 @@ class Twin:
         # keep time an exact multiple of dt against rounding
         self.time_s = round(time_s / dt) * dt
 
-    def _step_link(self, muscle_torque: float, h: float, inertia: float) -> None:
-        (damping, gravity_nm, horizontal, lim, stop_k, stop_d, tc) = self._link_constants
+    def _step_link(self, muscle_torque: float) -> None:
+        """One substep of the free link under the muscles' torque (N m)."""
+        (h, inertia, damping, gravity_nm, horizontal, lim, stop_k, stop_d,
+         tc) = self._link_constants
         th, om = self.theta_rad, self.theta_rate_rad_s
         torque = (muscle_torque + self.external_torque_nm - damping * om
                   - gravity_nm * math.cos(th - horizontal))
