@@ -98,32 +98,23 @@ class Allocator:
     def __init__(self, geometry: Geometry, model_a: MuscleModel, model_b: MuscleModel,
                  limits: AllocatorLimits = AllocatorLimits()) -> None:
         self._geometry = geometry
-        self._model_a = model_a
-        self._model_b = model_b
+        self.model_a = model_a
+        self.model_b = model_b
         self._limits = limits
-        # The constants of step(), as plain floats in one tuple: the step runs every control
-        # period, and an attribute read there costs as much as a multiply.
+        # The geometry's and the limits' constants of step(), as plain floats in one tuple: the
+        # step runs every control period, and an attribute read there costs as much as a
+        # multiply.
         self._constants = (
             geometry.pulley_radius_m, geometry.theta0_rad, geometry.length_a_m,
             geometry.length_b_m, limits.angle_max_rad, limits.rate_max_mps, limits.force_min_n,
             limits.pressure_max_pa, limits.torque_max_nm, limits.stiffness_min_nm_per_rad,
-            limits.stiffness_max_nm_per_rad, limits.degenerate_w, model_a.zeta_pa)
+            limits.stiffness_max_nm_per_rad, limits.degenerate_w)
         self._safe = self._fallback()
 
     @property
     def geometry(self) -> Geometry:
         """The joint's geometry (read-only: build a new allocator to change it)."""
         return self._geometry
-
-    @property
-    def model_a(self) -> MuscleModel:
-        """The controller's model of muscle a (read-only)."""
-        return self._model_a
-
-    @property
-    def model_b(self) -> MuscleModel:
-        """The controller's model of muscle b (read-only)."""
-        return self._model_b
 
     @property
     def limits(self) -> AllocatorLimits:
@@ -173,7 +164,8 @@ class Allocator:
                 if not isfinite(value):
                     raise ValueError(f'allocator input {name} = {value!r}: must be finite')
         (r, theta0, length_a0, length_b0, angle_max, rate_max, force_min, pmax, torque_max,
-         k_min, k_max, degenerate_w, zeta) = self._constants
+         k_min, k_max, degenerate_w) = self._constants
+        ma, mb = self.model_a, self.model_b
         input_clipped = False
         dtheta = theta_rad - theta0
         if dtheta > angle_max or dtheta < -angle_max:
@@ -192,12 +184,13 @@ class Allocator:
         # A length <= 0 has no model (L**(2/3), L**(-1/3)); beta or V <= 0 neither.
         if not (la > 0.0 and lb > 0.0):
             return self._safe
-        ba, phia, ga, psia, va, dva, _ = self._model_a.terms(la, rate_a)
-        bb, phib, gb, psib, vb, dvb, _ = self._model_b.terms(lb, rate_b)
+        ba, phia, ga, psia, va, dva, _ = ma.terms(la, rate_a)
+        bb, phib, gb, psib, vb, dvb, _ = mb.terms(lb, rate_b)
         if not (ba > 0.0 and bb > 0.0 and va > 0.0 and vb > 0.0):
             return self._safe
         ua, ub = ba * dva / va, bb * dvb / vb                                 # eq. (17)
         wa, wb = (phia - ua) / ba, (phib - ub) / bb                           # eq. (18)
+        zeta = ma.zeta_pa
         # Each muscle's force interval: F >= F_min and 0 <= (F + gamma)/beta <= P_max.
         lo_a = force_min if force_min >= -ga else -ga
         lo_b = force_min if force_min >= -gb else -gb
