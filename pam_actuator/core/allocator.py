@@ -259,9 +259,11 @@ class Allocator:
                       theta_rad, theta_rate_rad_s)
         return a.stiffness_min_nm_per_rad, a.stiffness_max_nm_per_rad
 
-    def stiffness_estimate(self, pressure_a_pa: float, pressure_b_pa: float,
-                           theta_rad: float) -> float:
-        """Eq. (6) from measured pressures (Pa) and the angle (rad), N m/rad."""
+    def stiffness_estimate(self, pressure_a_pa: float | np.ndarray,
+                           pressure_b_pa: float | np.ndarray,
+                           theta_rad: float | np.ndarray) -> float | np.ndarray:
+        """Eq. (6) from measured pressures (Pa) and the angle (rad), N m/rad (floats or arrays
+        of samples)."""
         return stiffness_estimate(self.geometry, self.model_a, self.model_b, pressure_a_pa,
                                   pressure_b_pa, theta_rad)
 

@@ -26,7 +26,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .allocator import Allocator, stiffness_estimate
+from .allocator import Allocator
 from .controllers import ControllerConfig, ForceController
 from .filters import Differentiator
 from .metrics import bandwidth_analysis, is_stable, scenario_metrics
@@ -207,17 +207,18 @@ def _log_from_rows(rows: np.ndarray, loop: ClosedLoop) -> dict[str, np.ndarray]:
     """The log (:data:`LOG_KEYS`) from the loop's rows, the observed quantities computed over
     all samples at once (row k: the sample read before step k, the truth after it)."""
     cols = {key: rows[:, i] for i, key in enumerate(_ROW_KEYS)}
-    geometry, twin = loop.geometry, loop.twin
-    log = {key: cols[key] for key in LOG_KEYS if key in cols}
-    log['torque_nm'] = geometry.torque(cols['force_a_n'], cols['force_b_n'])        # eq. (4)
-    log['stiffness_est_nm_per_rad'] = stiffness_estimate(                        # eq. (6)
-        geometry, loop.allocator.model_a, loop.allocator.model_b, cols['pressure_a_pa'],
-        cols['pressure_b_pa'], cols['theta_rad'])
-    log['stiffness_true_nm_per_rad'] = twin.intrinsic_stiffness(
-        cols['true_theta_rad'], cols['true_pressure_a_pa'], cols['true_pressure_b_pa'])
-    log['torque_true_nm'] = geometry.torque(cols['true_force_a_n'], cols['true_force_b_n'])
-    log['saturated'] = cols['saturated'] > 0.5
-    return {key: log[key] for key in LOG_KEYS}
+    twin = loop.twin
+    cols.update({
+        'torque_nm': loop.geometry.torque(cols['force_a_n'], cols['force_b_n']),          # eq. (4)
+        'stiffness_est_nm_per_rad': loop.allocator.stiffness_estimate(               # eq. (6)
+            cols['pressure_a_pa'], cols['pressure_b_pa'], cols['theta_rad']),
+        # what truth() reports: the twin's own geometry and constants
+        'stiffness_true_nm_per_rad': twin.intrinsic_stiffness(
+            cols['true_theta_rad'], cols['true_pressure_a_pa'], cols['true_pressure_b_pa']),
+        'torque_true_nm': twin.geometry.torque(cols['true_force_a_n'], cols['true_force_b_n']),
+        'saturated': cols['saturated'] > 0.5,
+    })
+    return {key: cols[key] for key in LOG_KEYS}
 
 
 def _hand_torque(hand, t: float, theta: float, theta_rate: float) -> float:
