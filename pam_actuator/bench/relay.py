@@ -120,6 +120,8 @@ def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
+    from ..nodes.common import shutting_down
+
     argv = list(sys.argv[1:] if argv is None else argv)
     own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
     parser = argparse.ArgumentParser(prog='python -m pam_actuator.bench.relay',
@@ -136,7 +138,9 @@ def main(argv: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
-        if rclpy.ok():
+        # a take that raced the stop signal's shutdown, as in the nodes (one floor relay
+        # exited 1 with "Unable to convert call argument '0'" in take_message after SIGINT)
+        if not shutting_down(rclpy):
             raise
     finally:
         if node is not None:

@@ -25,7 +25,7 @@ from ..core.params import ParameterError
 
 __all__ = ['qos_sample', 'qos_latched', 'qos_command', 'qos_diagnostics', 'stamp_ns',
            'to_time_msg', 'all_finite', 'Throttle', 'status', 'make_executor',
-           'set_realtime_priority', 'run_node', 'run_nodes', 'end_process']
+           'set_realtime_priority', 'run_node', 'run_nodes', 'end_process', 'shutting_down']
 
 
 def _qos(depth: int, latched: bool):
@@ -153,8 +153,14 @@ def status(name: str, hardware_id: str, level: int, message: str, values: dict[s
                             values=[KeyValue(key=k, value=text(v)) for k, v in values.items()])
 
 
-def _shutting_down(rclpy, wait_s: float = 0.5) -> bool:
-    """True if the default context shuts down within ``wait_s``."""
+def shutting_down(rclpy, wait_s: float = 0.5) -> bool:
+    """True if the default context shuts down within ``wait_s``.
+
+    For an exception out of spin: after SIGINT/SIGTERM rclpy may fail inside it (RCLError
+    "context is not valid", or a pybind RuntimeError from a take that raced the shutdown),
+    and the context can still read as ok for a moment, while its signal handler's shutdown
+    has not run yet.
+    """
     import time
 
     end = time.monotonic() + wait_s
@@ -334,11 +340,8 @@ def run_nodes(prog: str, factory: Callable[..., list], argv: list[str] | None = 
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     except Exception:
-        # SIGINT/SIGTERM shut the context down; rclpy may then fail inside spin (RCLError
-        # "context is not valid", or a pybind RuntimeError from a take that raced the
-        # shutdown) instead of raising ExternalShutdownException.  The context can still
-        # read as ok for a moment after the failed take: give the shutdown that moment.
-        if not _shutting_down(rclpy):
+        # a failure inside spin that a stop signal caused (see shutting_down) is a stop
+        if not shutting_down(rclpy):
             raise
         code = 0
     finally:
