@@ -17,6 +17,7 @@ setup(
         ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml'))),
         ('share/' + PACKAGE + '/launch', sorted(glob('launch/*.launch.py'))),
         ('share/' + PACKAGE + '/scenarios', sorted(glob('scenarios/*.yaml'))),
+        ('share/' + PACKAGE + '/robots', sorted(glob('robots/*.yaml'))),
     ],
     install_requires=[
         'setuptools',
@@ -43,6 +44,8 @@ setup(
             'hardware_interface = pam_actuator.nodes.hardware_interface:main',
             'force_controller = pam_actuator.nodes.force_controller:main',
             'allocator = pam_actuator.nodes.allocator:main',
+            'robot_interface = pam_actuator.nodes.robot_interface:main',
+            'composition = pam_actuator.nodes.composition:main',
             'pam-actuator = pam_actuator.cli:main',
         ],
     },

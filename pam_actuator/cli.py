@@ -41,6 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     command = ''
     try:
         from .core.params import ParameterError
+        from .core.robot import RobotFileError
         from .errors import UsageError
         from .sim.scenarios import ScenarioError
 
@@ -53,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
             return code
         except BrokenPipeError:
             return _closed_pipe()
-        except (ParameterError, ScenarioError, UsageError) as e:
+        except (ParameterError, RobotFileError, ScenarioError, UsageError) as e:
             print(f'pam-actuator{command}: error: {e}', file=sys.stderr)
             return 2
     except KeyboardInterrupt:

@@ -100,3 +100,14 @@ TYPES = {
     HARDWARE_STATE: 'std_msgs/msg/String',
     EMERGENCY_STOP: 'std_msgs/msg/Bool',
 }
+
+#: The topics of a robot interface (``pam_actuator.nodes.robot_interface``, in the robot's
+#: namespace) with their ROS type strings.
+JOINT_COMMANDS = 'joint_commands'
+ROBOT_TYPES = {
+    JOINT_COMMANDS: 'std_msgs/msg/Float64MultiArray',
+    JOINT_STATES: 'sensor_msgs/msg/JointState',
+    HARDWARE_STATE: 'std_msgs/msg/String',
+    DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
+    EMERGENCY_STOP: 'std_msgs/msg/Bool',
+}

@@ -186,9 +186,10 @@ def test_nodes_yaml_holds_every_node_parameter_at_its_default(repo_root):
     tree = yaml.safe_load((repo_root / 'config' / 'nodes.yaml').read_text())
     params = tree['/**']['ros__parameters']
     assert params.pop('controller') == {'rate_hz': 500.0}       # the suite's rate
-    # muscle is given per process; rclpy declares its own (lockstep sets use_sim_time)
+    # muscle and robot_file are given per process; rclpy declares its own (lockstep sets
+    # use_sim_time)
     expected = {n: p.default for n, p in NODE_SPEC.items()
-                if n != 'muscle' and n not in RCLPY_PARAMETERS}
+                if n not in ('muscle', 'robot_file') and n not in RCLPY_PARAMETERS}
     assert params == expected
 
 

@@ -170,3 +170,66 @@ def test_two_lockstep_joints_of_one_launch_each_have_their_own_clock(ros_context
             finally:
                 node.destroy_node()
     assert resolved == {'hip': {'/hip/clock'}, 'knee': {'/knee/clock'}, '': {'/clock'}}
+
+
+# --- launch/robot.launch.py --------------------------------------------------------------------
+
+def _flat(tree, prefix=''):
+    out = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f'{prefix}{key}.'))
+        else:
+            out[f'{prefix}{key}'] = value
+    return out
+
+
+def test_the_robot_launch_file_compiles_and_is_installed_with_its_robot(repo_root, tmp_path):
+    path = repo_root / 'launch' / 'robot.launch.py'
+    py_compile.compile(str(path), cfile=str(tmp_path / 'robot.pyc'), doraise=True)
+    setup = (repo_root / 'setup.py').read_text()
+    assert "'share/' + PACKAGE + '/robots', sorted(glob('robots/*.yaml'))" in setup
+    from pam_actuator.tools.launch_plan import ROBOT_LAUNCH_ARGUMENTS
+
+    default = {a.name: a for a in ROBOT_LAUNCH_ARGUMENTS}['robot_file'].share_path
+    assert repo_root.joinpath(*default).is_file()
+
+
+@pytest.mark.parametrize('lockstep', [False, True])
+def test_the_robot_plan_starts_every_joint_with_its_values_then_the_interface(
+        repo_root, tmp_path, lockstep):
+    from pam_actuator.core.robot import load_robot
+    from pam_actuator.tools.launch_plan import robot_nodes
+
+    (tmp_path / 'knee.yaml').write_text('/**:\n  ros__parameters: {}\n')
+    path = tmp_path / 'robot.yaml'
+    path.write_text('robot: {name: leg}\njoints:\n'
+                    '  - {name: hip, composed: true, set: {twin.seed: 4}}\n'
+                    '  - {name: knee, params: [knee.yaml], rate_hz: 250}\n')
+    robot = load_robot(path, {**SPEC, **NODE_SPEC})
+    plan = robot_nodes(robot, ['model.yaml', 'nodes.yaml'], lockstep)
+    scripts = console_scripts(repo_root)
+    by_ns: dict = {}
+    for n in plan:
+        by_ns.setdefault(n.namespace, []).append(n)
+        assert n.executable in scripts, n.executable
+    hip, knee, leg = by_ns['/hip'], by_ns['/knee'], by_ns['/leg']
+    assert [n.executable for n in hip] == (
+        ['hardware_interface', 'allocator', 'force_controller', 'force_controller'] if lockstep
+        else ['composition'])
+    assert [n.executable for n in knee] == ['hardware_interface', 'allocator',
+                                            'force_controller', 'force_controller']
+    assert leg == [plan[-1]] and leg[0].executable == 'robot_interface'
+    assert leg[0].parameters == ({'robot_file': str(path)},)
+    for n in hip:
+        assert n.parameters[:-1] == ('model.yaml', 'nodes.yaml')
+        values = _flat(n.parameters[-1])
+        assert values['twin.seed'] == 4 and values['driver'] == 'twin'
+    for n in knee:
+        assert n.parameters[:-1] == (str(tmp_path / 'knee.yaml'),)
+        values = _flat(n.parameters[-1])
+        assert values['controller.rate_hz'] == 250.0
+        if n.name == 'hardware_interface':
+            assert values['lockstep'] is lockstep and values['auto_enable'] is False
+        for name, value in values.items():
+            (SPEC.get(name) or NODE_SPEC[name]).validate(value)

@@ -83,6 +83,17 @@ def add_parser(sub) -> None:
                    help='with a real driver (e.g. driver=ioboard): enable it as the twin is, '
                    'once the suite answers, instead of waiting for an explicit enable call')
     add_controller_option(p)
+    robot = p.add_argument_group('a robot of several joints (docs/robot.md)')
+    robot.add_argument('--robot', metavar='FILE', default=None,
+                       help='start every joint of this robot file (each its own suite and '
+                       'namespace) and the robot interface; the scenario, --set and '
+                       '--controller apply to every joint')
+    robot.add_argument('--joints', metavar='NAMES', default=None,
+                       help='with --robot: the joints to start on this host, comma-separated, '
+                       'or none (default: all); the others run elsewhere on the same ROS graph')
+    robot.add_argument('--no-interface', action='store_true',
+                       help='with --robot: do not start the robot interface here (it runs on '
+                       'the commander\'s host)')
     add_output_options(p, json='the metrics', plot='plot the recording', when='after the run, ')
     add_children_options(p, lockstep='lockstep mode: the twin steps once per answered sample, '
                          'on /clock, and the setpoints of each sample are sent before it '
@@ -248,6 +259,12 @@ def run(args: argparse.Namespace) -> int:
 
     from ..tools.rosutil import namespace_in_use
 
+    if args.robot is not None:
+        from .robot_bringup import run as run_robot
+
+        return run_robot(args)
+    if args.joints is not None or args.no_interface:
+        raise UsageError('--joints and --no-interface: only with --robot FILE')
     plan = Plan(args)
     taken = namespace_in_use(plan.namespace)
     if taken:

@@ -39,6 +39,12 @@ def add_parser(sub) -> None:
                    help='make the unfinished recording DIR (no metadata.yaml: the recorder was '
                    'killed or ran out of disk) a complete bag, in place, and exit; no ROS')
     add_namespace_option(p)
+    p.add_argument('--also', action='append', default=[], metavar='NS',
+                   help='the suite of another joint, recorded into the same bag (repeat for '
+                   'more joints; bringup --robot records a robot so)')
+    p.add_argument('--robot', metavar='NS', default=None,
+                   help='the namespace of a robot interface, whose topics are recorded too '
+                   '(pam_actuator.topics.ROBOT_TYPES)')
     add_duration_option(p, default='until Ctrl-C or SIGTERM')
     p.set_defaults(run=run)
 
@@ -165,10 +171,16 @@ def run(args: argparse.Namespace) -> int:
     from ..tools.rosutil import normalize_namespace
 
     namespace = normalize_namespace(args.namespace)
+    also = [normalize_namespace(ns) for ns in args.also]
+    robot = normalize_namespace(args.robot) if args.robot is not None else None
+    spaces = [namespace] + also + ([robot] if robot else [])
+    if len(set(spaces)) != len(spaces):
+        raise UsageError(f'record: a namespace is given twice ({", ".join(spaces)}): give each '
+                         'suite once')
     check_duration(args.duration)
     path = check_new_bag_dir(args.dir, 'DIR', args.overwrite)
     target, replaces = stage_recording(path)
-    recorder = _record(target, namespace, args.duration)
+    recorder = _record(target, namespace, args.duration, also, robot)
     if recorder.failure:
         raise UsageError(f'record: {recorder.failure} after {sum(recorder.counts.values())} '
                          'messages; the file keeps what was flushed before: free space, then '
@@ -182,19 +194,29 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _record(path: Path, namespace: str, duration: float | None):
-    """Record the suite in ``namespace`` into the new bag ``path``; the closed Recorder."""
+def _record(path: Path, namespace: str, duration: float | None, also: list[str] = (),
+            robot: str | None = None):
+    """Record the suite in ``namespace`` (and those in ``also``, and the robot interface's
+    topics in ``robot``) into the new bag ``path``; the closed Recorder."""
     from ..tools.recorder import Recorder
     from ..tools.rosutil import StopSignal, full_topic, ros_context
 
     import rclpy
 
-    wanted = {full_topic(namespace, name): kind for name, kind in topics.TYPES.items()}
+    wanted = {full_topic(ns, name): kind for ns in [namespace, *also]
+              for name, kind in topics.TYPES.items()}
+    if robot is not None:
+        wanted.update({full_topic(robot, name): kind for name, kind in topics.ROBOT_TYPES.items()})
     with StopSignal() as stop, ros_context() as context:
         node = rclpy.create_node(RECORDER_NODE_NAME, namespace=namespace, context=context,
                                  start_parameter_services=False)
-        recorder = Recorder(node, path, wanted, custom_data={'pam_actuator.namespace': namespace})
-        print(f'recording {len(wanted)} topics of {namespace} to {path} '
+        custom = {'pam_actuator.namespace': namespace}
+        if also or robot:
+            custom['pam_actuator.namespaces'] = ','.join([namespace, *also])
+        if robot:
+            custom['pam_actuator.robot'] = robot
+        recorder = Recorder(node, path, wanted, custom_data=custom)
+        print(f'recording {len(wanted)} topics of {", ".join([namespace, *also])} to {path} '
               f'({"for %g s" % duration if duration else "until Ctrl-C"})', flush=True)
         start = time.monotonic()
         next_poll = next_flush = start

@@ -54,13 +54,17 @@ class SoleSource:
         Pair only with a publisher of a node of this name in ``node``'s namespace (the
         allocator and the controllers take ``hardware_state`` from the hardware interface
         only); ``''``: with any sole publisher.
+    namespace : str, optional
+        The namespace of the node ``name`` (default: ``node``'s own; the robot interface
+        takes each joint's ``hardware_state`` from that joint's namespace).
     """
 
     def __init__(self, node: Any, subscription: Any, recheck: int = 100,
-                 name: str = '') -> None:
+                 name: str = '', namespace: str | None = None) -> None:
         self._node = node
         self._sub = subscription
         self._name = name
+        self._namespace = (node.get_namespace() if namespace is None else namespace).rstrip('/')
         self.recheck = max(int(recheck), 1)
         #: GID of the paired publisher (None: not paired yet), and who it is.
         self.paired: bytes | None = None
@@ -121,7 +125,7 @@ class SoleSource:
         if not self._name:
             return True
         return (info.node_name == self._name
-                and info.node_namespace.rstrip('/') == self._node.get_namespace().rstrip('/'))
+                and info.node_namespace.rstrip('/') == self._namespace)
 
 
 class VerifiedState:
@@ -136,12 +140,13 @@ class VerifiedState:
 
     Parameters
     ----------
-    node, subscription, name
+    node, subscription, name, namespace
         As :class:`SoleSource` (``name``: the node that must publish it).
     """
 
-    def __init__(self, node: Any, subscription: Any, name: str) -> None:
-        self.source = SoleSource(node, subscription, recheck=1, name=name)
+    def __init__(self, node: Any, subscription: Any, name: str,
+                 namespace: str | None = None) -> None:
+        self.source = SoleSource(node, subscription, recheck=1, name=name, namespace=namespace)
         self._pending: Any = None
         #: Values dropped because another publisher was on the topic.
         self.refused = 0

@@ -35,6 +35,8 @@ def _node_spec() -> dict[str, ParamSpec]:
     s = [
         ParamSpec('muscle', '', '', 'force_controller: the muscle this process controls '
                   '(a: agonist, b: antagonist); required', choices=('a', 'b'), read_only=True),
+        ParamSpec('robot_file', '', '', 'robot_interface: the robot file (YAML: the joints, '
+                  'their namespaces and order; docs/robot.md); required', read_only=True),
         ParamSpec('driver', 'twin', '', 'hardware_interface: the driver; twin (the simulated '
                   'module) or the name of an entry point in the group pam_actuator.drivers',
                   read_only=True),

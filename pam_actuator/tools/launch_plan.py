@@ -19,7 +19,7 @@ from ..nodes.params import NODE_SPEC
 from .suite import NODE_NAMES
 
 __all__ = ['PACKAGE', 'LaunchArgument', 'LAUNCH_ARGUMENTS', 'NodeLaunch', 'suite_nodes',
-           'CLOCK_REMAP']
+           'CLOCK_REMAP', 'ROBOT_LAUNCH_ARGUMENTS', 'robot_nodes', 'nested']
 
 #: The package whose share folder holds the default parameter files.
 PACKAGE = 'pam_actuator'
@@ -120,3 +120,73 @@ def suite_nodes(namespace: Any, files: Sequence[Any], controller: Any, lockstep:
                {'muscle': muscle, 'controller.type': controller, 'use_sim_time': lockstep})
           for muscle in 'ab'),
     ]
+
+
+#: The robot launch file's arguments (``launch/robot.launch.py``).
+ROBOT_LAUNCH_ARGUMENTS: tuple[LaunchArgument, ...] = (
+    LaunchArgument('robot_file', 'the robot file (docs/robot.md)',
+                   share_path=('robots', 'exo3.yaml')),
+    LaunchArgument('lockstep', 'twin only: each joint steps once per answered sample, on its '
+                   'own clock', default=_flag('lockstep'), choices=_BOOLEAN),
+)
+
+
+def nested(parameters: dict[str, Any]) -> dict[str, Any]:
+    """Dotted parameter names as the nested mapping of a parameter file
+    (``{'controller.rate_hz': 250}`` -> ``{'controller': {'rate_hz': 250}}``)."""
+    tree: dict[str, Any] = {}
+    for name, value in parameters.items():
+        node = tree
+        *parents, leaf = name.split('.')
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return tree
+
+
+def robot_nodes(robot: Any, default_files: Sequence[Any], lockstep: bool = False
+                ) -> list[NodeLaunch]:
+    """Every joint's nodes and the robot interface of a robot file.
+
+    Parameters
+    ----------
+    robot : pam_actuator.core.robot.Robot
+        The checked robot file.
+    default_files : sequence of str
+        The parameter files of a joint whose entry names none (the package's defaults).
+    lockstep : bool
+        Lockstep mode for every joint (each on its own clock).
+
+    Returns
+    -------
+    list of NodeLaunch
+        Per joint in the file's order: the four nodes, or the one composition
+        (``composition``) for a composed joint in real time, with the joint's files and then
+        its parameters; last the robot interface.  The hardware interfaces configure themselves
+        (twin: and activate) and stay disabled: ``enable`` of the robot interface enables the
+        robot.
+    """
+    from ..nodes.robot_interface import NODE_NAME
+
+    flag = 'true' if lockstep else 'false'
+    out: list[NodeLaunch] = []
+    for joint in robot.joints:
+        files = tuple(joint.params) or tuple(default_files)
+        own = nested(joint.parameters())
+        nodes = suite_nodes(joint.namespace, files, '', flag, 'false')
+        if joint.composed and not lockstep:
+            # (in lockstep the hardware interface and the others take different clock
+            # parameters, which one parameter mapping for the process cannot say: four nodes)
+            out.append(NodeLaunch('composition', '', joint.namespace, files + (own,),
+                                  CLOCK_REMAP))
+            continue
+        for n in nodes:
+            head, own_values = n.parameters[:-1], dict(n.parameters[-1])
+            own_values.pop('controller.type', None)       # the files' and the joint's
+            own_values = {k: (v == 'true' if v in _BOOLEAN else v)
+                          for k, v in own_values.items()}
+            out.append(NodeLaunch(n.executable, n.name, n.namespace,
+                                  head + ({**own, **own_values},), n.remappings))
+    out.append(NodeLaunch('robot_interface', NODE_NAME, robot.namespace,
+                          ({'robot_file': robot.path},)))
+    return out

@@ -42,7 +42,8 @@ from ..sim.scenarios import Scenario
 from .rosutil import StopSignal, setpoint_qos
 
 __all__ = ['SetpointPublisher', 'LockstepRelay', 'play_scenario', 'PLAYER_NODE_NAME',
-           'MIN_RATE_HZ', 'RELAY_UPSTREAM']
+           'MIN_RATE_HZ', 'RELAY_UPSTREAM', 'RobotCommandPublisher', 'play_robot',
+           'play_lockstep_joints']
 
 PLAYER_NODE_NAME = 'pam_setpoint'
 #: The lowest rate a profile is played at (Hz): the hold error of a 2.2 Hz, 15 N m sine at
@@ -293,3 +294,96 @@ class _SimFollower:
                 relay.on_sample = None
             if sub is not None:
                 node.destroy_subscription(sub)
+
+
+class RobotCommandPublisher:
+    """The ``joint_commands`` publisher of a robot interface (``nodes.robot_interface``):
+    one message carries every joint's torque and stiffness setpoint."""
+
+    def __init__(self, node, robot_namespace: str, joints: int) -> None:
+        from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+        from ..nodes.common import qos_sample
+
+        self._msg = Float64MultiArray()
+        self._msg.layout.dim = [MultiArrayDimension(label='joint', size=joints, stride=2 * joints),
+                                MultiArrayDimension(label='interface', size=2, stride=2)]
+        self.joints = joints
+        self.publisher = node.create_publisher(
+            Float64MultiArray, f'{robot_namespace.rstrip("/")}/{topics.JOINT_COMMANDS}',
+            qos_sample())
+
+    def publish(self, values: list[float]) -> None:
+        """``[tau_1, K_1, tau_2, K_2, ...]`` (N m, N m/rad) in the robot file's order."""
+        self._msg.data = [float(v) for v in values]
+        self.publisher.publish(self._msg)
+
+    def matched(self) -> bool:
+        """True once the robot interface's subscription is matched."""
+        return self.publisher.get_subscription_count() >= 1
+
+
+class _RobotProfile(_Profile):
+    """The references of every joint at one profile time, as :class:`_Profile` for one."""
+
+    def __init__(self, publisher: RobotCommandPublisher, scenarios: list[Scenario],
+                 duration_s: float, watch: Callable[[], bool] | None) -> None:
+        super().__init__(publisher, scenarios[0], duration_s, watch)
+        self.scenarios = scenarios
+
+    def publish_at(self, t_s: float) -> None:
+        values: list[float] = []
+        for scenario in self.scenarios:
+            torque, stiffness = scenario.references(np.array([min(t_s, scenario.duration_s)]))
+            values += [float(torque[0]), float(stiffness[0])]
+        self.publisher.publish(values)
+
+
+def play_robot(publisher: RobotCommandPublisher, scenarios: list[Scenario], rate_hz: float,
+               stop: StopSignal, spin: Callable[[float], None] | None = None,
+               duration_s: float | None = None,
+               watch: Callable[[], bool] | None = None) -> float:
+    """Play one scenario per joint on the robot's ``joint_commands``, on the wall clock, at
+    ``rate_hz``; each joint past the end of its scenario holds its last values.  As
+    :func:`play_scenario` with ``clock='wall'``; the duration defaults to the longest
+    scenario's.  Returns the profile time reached (s)."""
+    duration = max(s.duration_s for s in scenarios) if duration_s is None else duration_s
+    profile = _RobotProfile(publisher, scenarios, duration, watch)
+    return _play_wall(profile, 1.0 / rate_hz, stop, spin)
+
+
+def play_lockstep_joints(node, plays: list[tuple[SetpointPublisher, Scenario, LockstepRelay]],
+                         rate_hz: float, stop: StopSignal, spin: Callable[[float], None],
+                         duration_s: float | None = None,
+                         watch: Callable[[], bool] | None = None, lead_s: float = 0.0,
+                         stall_s: float = 10.0) -> float:
+    """Play several lockstep joints at once, each in its own loop through its relay (each
+    joint has its own clock and goes at its own pace).  As :func:`play_scenario` with
+    ``clock='sim'``; returns the profile time the slowest joint reached (s)."""
+    duration = (max(s.duration_s for _, s, _ in plays) if duration_s is None else duration_s)
+    followers = []
+    for publisher, scenario, relay in plays:
+        follower = _SimFollower(_Profile(publisher, scenario, duration, None), 1.0 / rate_hz,
+                                lead_s)
+        relay.on_sample = follower.on_answer
+        followers.append((follower, relay))
+    guard = _Profile(plays[0][0], plays[0][1], duration, watch)
+    try:
+        for follower, _ in followers:
+            follower.profile.publish_at(0.0)
+        while not stop.is_set() and not guard.watched():
+            if all(f.t_s >= duration for f, _ in followers):
+                break
+            spin(0.05)
+            stalled = [f for f, _ in followers
+                       if f.t_s < duration and time.monotonic() - f.seen_s > stall_s]
+            if stalled:
+                node.get_logger().error(f'a joint answered no sample for {stall_s:g} s: the '
+                                        f'play stops at {min(f.t_s for f, _ in followers):.3f} s')
+                break
+        for follower, _ in followers:
+            follower.profile.publish_at(duration)
+        return min(min(f.t_s, duration) for f, _ in followers)
+    finally:
+        for _, relay in followers:
+            relay.on_sample = None

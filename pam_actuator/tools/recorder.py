@@ -65,13 +65,14 @@ def set_ros_distro(path: Path) -> None:
     tmp.replace(meta)
 
 
-def recorder_missing(node, namespace: str) -> str | None:
+def recorder_missing(node, namespace: str, names=None) -> str | None:
     """The first topic of the suite in ``namespace`` that has a publisher but no recorder
-    subscription yet (``'the recorder on /ns/topic'``), or None when the recorder is on all."""
+    subscription yet (``'the recorder on /ns/topic'``), or None when the recorder is on all.
+    ``names``: the topics to look at (default: a suite's, ``topics.TYPES``)."""
     from .. import topics
     from .rosutil import full_topic
 
-    for name in topics.TYPES:
+    for name in (topics.TYPES if names is None else names):
         full = full_topic(namespace, name)
         if not node.get_publishers_info_by_topic(full):
             continue
