@@ -15,7 +15,9 @@ order of events is one joint's (:mod:`pam_actuator.commands.bringup`), for all o
    ``--no-interface`` the joints stay armed and wait for an enable from elsewhere (the host of
    a robot whose commander runs on another host);
 5. the joints' scenarios are played: in real time on the robot's ``joint_commands`` (one
-   message for every joint, each sample), in lockstep each joint in its own loop;
+   message for every joint, each sample), in lockstep each joint in its own loop; a joint's
+   fault ends the play.  Without a scenario the robot runs on for a commander: a joint's fault
+   is printed and the robot stays up to be reset and enabled again;
 6. stop: the recorder, then each joint disabled, then the processes;
 7. each joint's metrics from the one bag, printed and with ``--json`` written as
    ``{"joints": {name: metrics}}``; ``--plot out.png`` writes ``out_<joint>.png``.
@@ -440,10 +442,21 @@ class _RobotSession:
             play_robot(self.commands, [p.scenario for p in plan.plans.values()], rate, stop,
                        self.spin, duration_s=plan.duration_s, watch=self.failed)
         else:
+            # serving a commander: a joint's fault is reported and the robot stays up, to be
+            # reset and enabled again; only a child that exits ends the run
             print('running; Ctrl-C stops the robot' if plan.duration_s is None
                   else f'running for {plan.duration_s:g} s', flush=True)
-            Waiter(self.spin).wait_until(lambda: stop.is_set() or self.failed(),
-                                         plan.duration_s or math.inf)
+            seen = {name: s.hardware.current for name, s in self.sessions.items()}
+
+            def ended() -> bool:
+                for name, s in self.sessions.items():
+                    if s.hardware.current != seen[name]:
+                        seen[name] = s.hardware.current
+                        print(f'{name}: {seen[name]}', flush=True)
+                self.failure = self.dead('while running')
+                return stop.is_set() or self.failure is not None
+
+            Waiter(self.spin).wait_until(ended, plan.duration_s or math.inf)
         if self.failure:
             raise Abort(self.failure)
 
