@@ -188,3 +188,23 @@ def test_ioboard_phase_measures_board_sample_to_command(tmp_path):
     assert 0.0 < p50 <= p99
     for key in ('ioboard_twin_loop_latency_p50_us', 'ioboard_twin_loop_latency_p99_us'):
         assert res[key] is None or res[key] > 0.0, key
+
+
+@pytest.mark.process
+@pytest.mark.slow
+def test_robot_phase_measures_a_robot_and_its_emergency_stop(tmp_path):
+    pytest.importorskip('rclpy')
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(160 + os.getpid() % 20)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    res = _bench(tmp_path, '--only', 'robot', env=env)
+    assert res['errors'] == {}, res['errors']
+    trial = res['robot_trials'][0]
+    assert trial['joints'] == 1 and trial['errors'] == []
+    # the interface served its state to this process, and ran beside the joint
+    assert trial['robot_states_received'] > 0
+    cpu = trial['cpu_percent']['/bench_robot_j1']
+    assert set(cpu) == {'composed', 'robot_interface'} and all(v > 0 for v in cpu.values())
+    # the robot's e-stop reached the joint: its time measured
+    assert isinstance(res['robot_estop_ms_max'], float) and res['robot_estop_ms_max'] > 0
+    assert res['robot_max_joints_500hz'] in (0, 1)

@@ -324,11 +324,14 @@ def analyse(arrivals_a: list, arrivals_b: list, ticks_ns: list, rate_hz: float,
 
 # -- runs -----------------------------------------------------------------------------------
 def _run(groups: dict[str, list[tuple[str, list[str]]]], rates: dict[str, float],
-         duration_s: float, log_dir: Path) -> dict:
+         duration_s: float, log_dir: Path, hook=None) -> dict:
     """Start every group's children, wait for answers, measure ``duration_s``, stop them.
 
     Returns per namespace the :func:`analyse` figures and ``cpu_percent`` per child, plus
-    ``errors`` (children that ended early, or no answers in time).
+    ``errors`` (children that ended early, or no answers in time).  ``hook``: an object whose
+    ``start(observer)`` runs once the children answer (before the window; it may add to the
+    observer's node) and whose ``finish(observer) -> dict`` runs after the window, its figures
+    under the key ``hook``.
     """
     from ..tools.rosutil import ros_context
     from ..tools.suite import start_child, stop_children
@@ -355,6 +358,8 @@ def _run(groups: dict[str, list[tuple[str, list[str]]]], rates: dict[str, float]
                         'ended early: ' + ', '.join(f'{c.name} (exit {c.poll()}): '
                                                     f'{c.log_tail(2)}' for c in dead))
                     return result
+                if hook is not None:
+                    hook.start(observer)
                 observer.spin_until(lambda: False, WARMUP_S)
                 observer.clear()
                 late0 = {ns: observer.lateness(ns) for ns in groups}
@@ -368,6 +373,8 @@ def _run(groups: dict[str, list[tuple[str, list[str]]]], rates: dict[str, float]
                 # late arrivals of the window's last samples; the diagnostics that follow it
                 observer.spin_until(lambda: False, DIAGNOSTICS_WAIT_S)
                 late1 = {ns: observer.lateness(ns) for ns in groups}
+                if hook is not None:
+                    result['hook'] = hook.finish(observer)
             finally:
                 observer.close()
         hz = os.sysconf('SC_CLK_TCK')

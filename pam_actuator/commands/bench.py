@@ -34,7 +34,7 @@ import time
 from ..errors import UsageError
 from .common import add_output_options, check_writable, fmt, write_json
 
-PHASES = ('core', 'latency', 'deadline', 'pacing', 'joints', 'identify', 'ioboard')
+PHASES = ('core', 'latency', 'deadline', 'pacing', 'joints', 'robot', 'identify', 'ioboard')
 
 #: (key, target text, test) of the table; None: reported, no target.
 TARGETS = (
@@ -68,6 +68,8 @@ TARGETS = (
     ('pacing_tick_rate_hz_500hz', '-', None),
     ('max_joints_500hz', '>= 2', lambda v: v >= 2),
     ('composed_max_joints_500hz', '>= 3', lambda v: v >= 3),
+    ('robot_max_joints_500hz', '>= 3', lambda v: v >= 3),
+    ('robot_estop_ms_max', '-', None),
     ('identify_fit_s', '<= 10', lambda v: v <= 10.0),
     ('ioboard_loop_latency_p50_us', '-', None),
     ('ioboard_loop_latency_p99_us', '-', None),
@@ -79,10 +81,10 @@ TARGETS = (
 DURATIONS = {
     False: {'steps': 5000, 'offline_s': 12.0, 'latency_s': 10.0, 'deadline_s': 30.0,
             'pacing_s': 20.0, 'joints_s': 10.0, 'joints_limit': 4, 'identify_s': 60.0,
-            'identify_repeat': 3, 'ioboard_s': 10.0},
+            'identify_repeat': 3, 'ioboard_s': 10.0, 'robot_s': 10.0, 'robot_limit': 4},
     True: {'steps': 300, 'offline_s': 1.0, 'latency_s': 1.0, 'deadline_s': 1.0,
            'pacing_s': 1.0, 'joints_s': 1.0, 'joints_limit': 1, 'identify_s': 5.0,
-           'identify_repeat': 1, 'ioboard_s': 2.0},
+           'identify_repeat': 1, 'ioboard_s': 2.0, 'robot_s': 1.0, 'robot_limit': 1},
 }
 
 
@@ -130,7 +132,7 @@ def run_phases(phases: tuple[str, ...], quick: bool, priority: int = 0,
         out['twin_step_free_link_us'] = step_costs(
             record_trace(d['steps'], 'gravity'))['twin_step_us']
         out.update(offline_realtime_factor('fig7', d['offline_s']))
-    ros_phases = [p for p in ('latency', 'deadline', 'pacing', 'joints', 'ioboard')
+    ros_phases = [p for p in ('latency', 'deadline', 'pacing', 'joints', 'robot', 'ioboard')
                   if p in phases]
     if ros_phases:
         try:
@@ -179,6 +181,12 @@ def _ros_phases(out: dict, ros, phases: list[str], d: dict, priority: int) -> No
                    f'{d["joints_s"]:g} s each, up to {d["joints_limit"]}')
             out.update(ros.max_joints(d['joints_s'], limit=d['joints_limit'],
                                       composed=composed))
+    if 'robot' in phases:
+        from ..bench.robot import robot_max_joints
+
+        _phase('robot', f'robots of composed joints and their robot interface at 500 Hz, '
+               f'{d["robot_s"]:g} s each, up to {d["robot_limit"]}; then the robot\'s e-stop')
+        _merge(out, 'robot', robot_max_joints(d['robot_s'], limit=d['robot_limit']))
     if 'ioboard' in phases:
         from ..bench.ioboard import ioboard_latency
 
