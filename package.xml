@@ -32,6 +32,7 @@
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>python3-cobs-pip</exec_depend>
   <exec_depend>python3-crc-pip</exec_depend>
+  <exec_depend>python3-ruamel.yaml</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

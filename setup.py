@@ -30,6 +30,7 @@ setup(
         'cobs>=1.2',
         'crc>=7.0',
         'pyserial>=3.5',
+        'ruamel.yaml>=0.17',
     ],
     python_requires='>=3.10',
     zip_safe=True,

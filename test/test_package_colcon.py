@@ -27,6 +27,7 @@ ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'pyth
                'rosbags': 'python3-rosbags-pip', 'mcap': 'python3-mcap-pip',
                'pytest': 'python3-pytest', 'serial': 'python3-serial',
                'cobs': 'python3-cobs-pip', 'crc': 'python3-crc-pip',
+               'ruamel': 'python3-ruamel.yaml',
                'hypothesis': 'python3-hypothesis'}
 #: ROS packages that are imported by their package name.
 ROS_PREFIXES = ('rclpy', 'rcl_interfaces', 'builtin_interfaces', 'lifecycle_msgs')

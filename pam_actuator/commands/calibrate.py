@@ -24,8 +24,8 @@ def add_parser(sub) -> None:
         'I/O board',
         description='Talk to the I/O board (real or pam-actuator emulate) named by an ioboard '
         'driver_config and calibrate it. ' + ' '.join(f'{k}: {v}.' for k, v in ACTIONS.items())
-        + ' tare and zero rewrite the file\'s calibration (comments are not kept). Run it with '
-        'the hardware interface stopped: the board talks to one host.')
+        + ' tare and zero rewrite those values in the file (its comments and layout kept). Run '
+        'it with the hardware interface stopped: the board talks to one host.')
     p.add_argument('action', choices=tuple(ACTIONS), help='what to do')
     p.add_argument('config', metavar='FILE', help='the driver_config (port or udp, calibration)')
     p.add_argument('--samples', type=int, default=250,

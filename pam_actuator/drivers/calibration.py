@@ -313,8 +313,9 @@ def _encoder(r: _Reader) -> EncoderCalibration:
     if direction not in (1, -1) or isinstance(direction, bool):
         raise r.error('direction', direction, 'must be 1 or -1')
     zero = r.quantity('zero', 'counts', -2.0 ** 31, 2.0 ** 31 - 1)
-    if cpr != int(cpr) or zero != int(zero):
-        raise r.error('counts_per_rev', r.data['counts_per_rev'], 'counts must be whole')
+    for key, v in (('counts_per_rev', cpr), ('zero', zero)):
+        if v != int(v):
+            raise r.error(key, r.data[key], 'counts must be whole')
     return EncoderCalibration(int(cpr), int(direction), int(zero))
 
 
@@ -375,15 +376,89 @@ def load_config(path: str | Path) -> IoBoardConfig:
     return config_from_data(data, str(path))
 
 
-def write_calibration(config: IoBoardConfig, changes: Mapping[tuple[str, str], str]) -> str:
-    """The file's YAML with calibration keys replaced, e.g. ``{('load_cell_a', 'offset'):
-    '1.0021 V'}``; validated before it is returned (comments are not kept)."""
-    import copy
+def write_calibration(config: IoBoardConfig, changes: Mapping[tuple[str, str], str],
+                      text: str | None = None) -> str:
+    """The file's text with calibration values replaced, e.g. ``{('load_cell_a', 'offset'):
+    '1.0021 V'}``; validated before it is returned.
+
+    Only the replaced values change: the comments, the order, the flow or block style and the
+    line breaks stay as the user wrote them.  Each value is rewritten in place at the position
+    ``ruamel.yaml`` gives for it; should the text there not be the value read (an alias, a
+    value over several lines), the whole document is written by ``ruamel.yaml``'s round trip
+    instead, which keeps the comments and the order but may rewrap long lines.
+
+    Parameters
+    ----------
+    config : IoBoardConfig
+        The validated configuration (its ``path`` is read unless ``text`` is given).
+    changes : mapping
+        ``(channel, key)`` under ``calibration`` to the new value, ``NUMBER UNIT``.
+    text : str, optional
+        The file's text (default: read from ``config.path``).
+
+    Raises
+    ------
+    ParameterError
+        The new values make the file invalid (one line, as :func:`load_config`).
+    """
+    import io
 
     import yaml
+    from ruamel.yaml import YAML
+    from ruamel.yaml.error import YAMLError
 
-    data = copy.deepcopy(dict(config.raw))
+    if text is None:
+        text = Path(config.path).read_text(encoding='utf-8')
+    rt = YAML()                                   # round trip: comments and layout kept
+    rt.preserve_quotes = True
+    try:
+        doc = rt.load(text)
+    except YAMLError as e:
+        raise ParameterError(f'{config.path}: cannot be rewritten ({e})'.replace('\n', ' ')) \
+            from e
+    lines = text.splitlines(keepends=True)
+    edits = []
     for (channel, key), value in changes.items():
-        data['calibration'][channel][key] = value
-    config_from_data(data, config.path)
-    return yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=96)
+        section = doc['calibration'][channel]
+        old = section[key]
+        line, col = section.lc.value(key)
+        quote = getattr(old, 'style', None) or ''
+        source = f'{quote}{old}{quote}'
+        edits.append((line, col, source, f'{quote}{value}{quote}'))
+        section[key] = type(old)(value) if quote else value
+    out = _edit_in_place(lines, edits)
+    expected = _copy_data(config.raw)
+    for (channel, key), value in changes.items():
+        expected['calibration'][channel][key] = value
+    if out is None or yaml.safe_load(out) != expected:
+        buf = io.StringIO()
+        rt.dump(doc, buf)
+        out = buf.getvalue()
+        if yaml.safe_load(out) != expected:       # e.g. an alias shares a value changed
+            raise ParameterError(
+                f'{config.path}: cannot rewrite ' + ', '.join(
+                    f'calibration.{c}.{k}' for c, k in changes) + ' alone (is a channel an '
+                'alias of another?); set by hand: ' + ', '.join(
+                    f'calibration.{c}.{k} = {v}' for (c, k), v in changes.items()))
+    config_from_data(yaml.safe_load(out), config.path)
+    return out
+
+
+def _copy_data(data: Any) -> Any:
+    """A deep copy of parsed YAML (mappings to dicts, sequences to lists)."""
+    if isinstance(data, Mapping):
+        return {k: _copy_data(v) for k, v in data.items()}
+    if isinstance(data, list):
+        return [_copy_data(v) for v in data]
+    return data
+
+
+def _edit_in_place(lines: list[str], edits) -> str | None:
+    """``lines`` with each ``(line, col, old, new)`` replaced; None if ``old`` is not there."""
+    lines = list(lines)
+    # right to left on a line, so that an edit does not move the next one's column
+    for line, col, old, new in sorted(edits, key=lambda e: (e[0], -e[1])):
+        if line >= len(lines) or lines[line][col:col + len(old)] != old:
+            return None
+        lines[line] = lines[line][:col] + new + lines[line][col + len(old):]
+    return ''.join(lines)
