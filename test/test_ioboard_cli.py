@@ -88,6 +88,8 @@ def test_emulate_refuses_bad_options_in_one_line(capsys):
     for argv, message in ((['--udp', 'nohost'], 'must be HOST:PORT'),
                           (['--serial', '--fault', 'explode=1'], 'unknown kind; allowed'),
                           (['--serial', '--fault', 'drop=2'], 'drop must be a number in [0, 1]'),
+                          (['--serial', '--fault', 'late=0.5'], 'late=0.5: needs delay=MS'),
+                          (['--serial', '--fault', 'reorder=-1'], 'reorder must be a number'),
                           (['--serial', '--adc-bits', '17'], 'must be in 1-16')):
         assert cli.main(['emulate', *argv]) == 2
         err = capsys.readouterr().err.strip()

@@ -166,6 +166,107 @@ def test_below_the_rate_corruption_is_only_counted():
         board.close()
 
 
+def test_reordered_and_late_frames_are_counted_and_never_used_out_of_order(kind):
+    # a tenth of the frames swapped with the next one, a tenth 7 ms (3.5 periods) late
+    board = Board(kind, parse_faults(['reorder=0.1', 'delay=7', 'late=0.1']))
+    try:
+        driver = IoBoardDriver(settings(), board.config)
+        try:
+            used, times = [], []
+            for m in run(driver, 1000):
+                assert isinstance(m, Measurement), m        # never a fault: nothing is bad
+                used.append(driver.latest_sample()[0].seq)
+                times.append(m.time_s)
+            assert used == sorted(used) and times == sorted(times)
+            seq = driver.sequence
+            # about 0.19 of the samples reordered; the late ones are not counted as dropped
+            assert 0.05 * driver.samples < seq.reordered < 0.4 * driver.samples, vars(seq)
+            assert seq.dropped < seq.reordered / 4 and seq.duplicated == 0, vars(seq)
+            assert driver.reader.bad == 0
+            d = driver.diagnostics()
+            assert (d['ioboard_reordered'], d['ioboard_dropped']) == (seq.reordered,
+                                                                      seq.dropped)
+        finally:
+            driver.close()
+    finally:
+        board.close()
+
+
+def test_a_full_send_buffer_loses_frames_without_blocking_and_the_loop_goes_on():
+    """The board stops reading (its receive path hung): the pty's buffer fills, writes and
+    safe writes fail at once and are counted, the samples are still read, and the board's
+    watchdog, which no longer gets a command, vents and is reported."""
+    board = Board('pty', parse_faults(['deaf=0.3']), board_watchdog='100 ms')
+    try:
+        driver = IoBoardDriver(settings(), board.config)
+        try:
+            run(driver, 50)
+            assert wait(lambda: any('reading stopped' in line for line in board.log))
+            assert driver.send_errors == 0
+            sent = 0
+            while driver.send_errors < 100:                  # a blocking write hangs here
+                driver.write(3e5, 3e5) if sent % 2 else driver.safe_write(0.0, 0.0)
+                sent += 1
+                assert sent < 100_000, 'the buffer never filled'
+            assert driver.diagnostics()['ioboard_send_errors'] == driver.send_errors
+            out = run(driver, 300, until=lambda e: 'watchdog tripped' in str(e))
+            assert isinstance(out[-1], LinkFault), out[-1]
+            assert any('no command for 100 ms: vented' in line for line in board.log)
+            # the samples still come: the reads go on past the fault
+            n = driver.samples
+            out = run(driver, 50)
+            assert driver.samples > n and isinstance(out[-1], Measurement)
+            assert driver.latest_sample()[0].status & P.STATUS_WATCHDOG
+        finally:
+            driver.close()
+    finally:
+        board.close()
+
+
+def test_a_frame_written_in_part_costs_that_frame_only():
+    """A non-blocking port that takes part of a frame: the next frame starts with a
+    delimiter, so that every frame reported sent is decoded by the board."""
+    import os
+    import tty
+
+    from pam_actuator.drivers.ioboard import SerialTransport
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    transport = SerialTransport(os.ttyname(slave), 1000000)
+    try:
+        sent, refused = [], 0
+        for k in range(1, 100_000):
+            frame = P.Command(k, (k & 0xFFFF, 7), 0)
+            try:
+                transport.send(P.encode(frame))
+                sent.append(frame)
+            except BlockingIOError:
+                refused += 1
+                if refused == 3:
+                    break
+        # the board reads all; then the host sends again
+        os.set_blocking(master, False)
+        reader = P.FrameReader()
+        got = []
+        while True:
+            try:
+                data = os.read(master, 65536)
+            except BlockingIOError:
+                break
+            got += reader.feed(data)
+        frame = P.Command(10 ** 6, (1, 2), 0)
+        transport.send(P.encode(frame))
+        sent.append(frame)
+        got += reader.feed(os.read(master, 65536))
+        assert got == sent and refused == 3
+        assert reader.bad <= 1                  # the part of a frame, if one was cut
+    finally:
+        transport.close()
+        os.close(master)
+        os.close(slave)
+
+
 def test_board_watchdog_vents_when_commands_stop_and_is_reported_once_then_rearmed():
     board = Board('pty', board_watchdog='50 ms')
     try:

@@ -91,7 +91,26 @@ def test_sequence_check_duplicate_and_reordered():
     check = P.SequenceCheck()
     assert [check.accept(s) for s in (5, 6, 6, 8, 7, 9)] == [True, True, False, True, False,
                                                              True]
-    assert (check.dropped, check.duplicated, check.reordered) == (1, 1, 1)
+    # 7 came late: reordered, not dropped; 6 twice: a duplicate
+    assert (check.dropped, check.duplicated, check.reordered) == (0, 1, 1)
+    assert [check.accept(s) for s in (12, 7, 10, 11, 10)] == [True, False, False, False, False]
+    assert (check.dropped, check.duplicated, check.reordered) == (0, 3, 3)
+
+
+@given(st.permutations(range(60)), st.integers(0, 0xFFFFFFFF), st.sets(st.integers(0, 59)))
+def test_sequence_check_never_goes_back_and_counts_each_number_once(order, start, lost):
+    """Any order of arrival, some numbers never coming, across the wrap: the accepted ones
+    increase; every number is used, late, or dropped, once."""
+    check = P.SequenceCheck()
+    arrived = [k for k in order if k not in lost]
+    used = [k for k in arrived if check.accept((start + k) & 0xFFFFFFFF)]
+    assert used == sorted(used) and len(set(used)) == len(used)
+    assert check.duplicated == 0
+    if arrived:
+        first, newest = arrived[0], max(arrived)
+        # numbers before the first to arrive are not known to be missing
+        assert check.dropped == len([k for k in range(first, newest) if k in lost])
+        assert len(used) + check.reordered == len(arrived)
 
 
 def test_decode_errors_name_the_kind():

@@ -8,8 +8,8 @@ counter, the commands (newer sequence numbers only), the dump valve and the watc
 to the twin (through the calibration, at the DAC's resolution), steps the twin one period,
 converts its sensors to ADC codes and encoder counts (at the ADC's resolution) and sends the
 sample, over a pseudo-terminal (:class:`PtyLink`) or a UDP socket (:class:`UdpLink`).
-:class:`LinkFaults` drops, corrupts, duplicates or delays frames, stops the stream, or trips
-the watchdog, so that every failure path of the driver can be tried.
+:class:`LinkFaults` drops, corrupts, duplicates, reorders or delays frames at set rates, stops
+the stream, or trips the watchdog, so that every failure path of the driver can be tried.
 """
 
 from __future__ import annotations
@@ -115,20 +115,37 @@ class BoardFirmware:
 FAULT_KINDS = {'drop': 'probability that a sample frame is not sent',
                'corrupt': 'probability that one byte of a sample frame is flipped',
                'duplicate': 'probability that a sample frame is sent twice',
-               'delay': 'every sample frame sent this many ms late',
+               'reorder': 'probability that a sample frame is held back and sent after the '
+                          'next one',
+               'delay': 'sample frames sent this many ms late',
+               'late': 'with delay: probability that a sample frame is delayed (default 1: '
+                       'every one)',
+               'after': 'the frame faults above begin this many s after the handshake '
+                        '(default 0)',
                'stop': 'stop streaming this many s after the handshake',
+               'deaf': 'stop reading the host\'s frames this many s after the handshake (the '
+                       'host\'s send buffer fills; the board watchdog vents)',
                'watchdog': 'trip the board watchdog this many s after the handshake'}
+_PROBABILITIES = ('drop', 'corrupt', 'duplicate', 'reorder', 'late')
 
 
 @dataclasses.dataclass(frozen=True)
 class LinkFaults:
-    """What the emulated board does wrong (see :data:`FAULT_KINDS`); 0 / None: nothing."""
+    """What the emulated board does wrong (see :data:`FAULT_KINDS`); 0 / None: nothing.
+
+    Probabilities are per sample frame, drawn independently; ``delay`` in ms; ``after``,
+    ``stop`` and ``watchdog`` in s after the handshake.
+    """
 
     drop: float = 0.0
     corrupt: float = 0.0
     duplicate: float = 0.0
+    reorder: float = 0.0
     delay: float = 0.0
+    late: float = 1.0
+    after: float = 0.0
     stop: float | None = None
+    deaf: float | None = None
     watchdog: float | None = None
 
 
@@ -146,11 +163,14 @@ def parse_faults(texts: list[str]) -> LinkFaults:
             v = float(value)
         except ValueError:
             v = float('nan')
-        hi = 1.0 if kind in ('drop', 'corrupt', 'duplicate') else 1e6
+        hi = 1.0 if kind in _PROBABILITIES else 1e6
         if not 0.0 <= v <= hi:
             raise ParameterError(f'--fault {text!r}: {kind} must be a number in [0, {hi:g}] '
                                  f'({FAULT_KINDS[kind]})')
         values[kind] = v
+    if 'late' in values and not values.get('delay'):
+        raise ParameterError(f'--fault late={values["late"]:g}: needs delay=MS (how late), '
+                             'e.g. --fault delay=5 --fault late=0.1')
     return LinkFaults(**values)
 
 
@@ -266,8 +286,10 @@ class Emulator:
         self.reader = P.FrameReader()
         self._rng = random.Random(seed)
         self._pending: deque = deque()
+        self._held: bytes | None = None          # a frame held back by the reorder fault
         self._handshake_s: float | None = None
         self._stopped = False
+        self._was_deaf = False
         self.sent = self.commands = self.trips = 0
         #: Per Command received: the time since the newest Sample was sent, us (board sample
         #: to command frame, both transfers included).
@@ -292,7 +314,7 @@ class Emulator:
                         break
                     self._flush_pending(now)
                     continue
-                r, _, _ = select.select([self.link], [], [], wait)
+                r, _, _ = select.select([] if self._deaf(now) else [self.link], [], [], wait)
                 if r:
                     self._receive(self._clock())
             now = self._clock()
@@ -312,7 +334,18 @@ class Emulator:
             self.link.send(self._pending.popleft()[1])
             self._last_sent = now
 
+    def _deaf(self, now: float) -> bool:
+        f = self.faults
+        if f.deaf is None or self._handshake_s is None or now - self._handshake_s < f.deaf:
+            return False
+        if not self._was_deaf:
+            self._was_deaf = True
+            self.log(f'reading stopped by --fault deaf={f.deaf:g}')
+        return True
+
     def _receive(self, now: float) -> None:
+        if self._deaf(now):
+            return
         data = self.link.recv()
         while data:
             for frame in self.reader.feed(data):
@@ -364,6 +397,9 @@ class Emulator:
         enc = cal.counts(m.theta_rad, self.theta0)
         enc = max(min(enc, 2 ** 31 - 1), -2 ** 31)
         frame = P.encode(b.sample(int(now * 1e6), enc, adc))
+        if since < f.after:
+            self._emit(frame, now, delayed=False)
+            return
         rng = self._rng
         if f.drop and rng.random() < f.drop:
             return
@@ -375,10 +411,25 @@ class Emulator:
                 wire[i] = 0x55
             frame = bytes(wire)
         copies = 2 if f.duplicate and rng.random() < f.duplicate else 1
+        if f.reorder and self._held is None and rng.random() < f.reorder:
+            self._held = frame                  # it goes out after the next one
+            copies -= 1
+        delayed = bool(f.delay) and (f.late >= 1.0 or rng.random() < f.late)
         for _ in range(copies):
-            if f.delay:
-                self._pending.append((now + f.delay * 1e-3, frame))
-            else:
-                self.link.send(frame)
-                self._last_sent = self._clock()
-            self.sent += 1
+            self._emit(frame, now, delayed)
+            if self._held is not None and self._held is not frame:
+                self._emit(self._held, now, delayed)
+                self._held = None
+
+    def _emit(self, frame: bytes, now: float, delayed: bool) -> None:
+        """A sample frame on the link now, or ``faults.delay`` late (in the order due)."""
+        if delayed:
+            due = now + self.faults.delay * 1e-3
+            k = len(self._pending)
+            while k and self._pending[k - 1][0] > due:
+                k -= 1
+            self._pending.insert(k, (due, frame))
+        else:
+            self.link.send(frame)
+            self._last_sent = self._clock()
+        self.sent += 1

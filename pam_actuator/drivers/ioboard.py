@@ -21,6 +21,7 @@ board's samples as they come.
 
 from __future__ import annotations
 
+import errno
 import math
 import os
 import select
@@ -53,6 +54,8 @@ class SerialTransport:
         except (serial.SerialException, OSError, ValueError) as e:
             raise ParameterError(f'port = {port!r}: cannot open the serial port ({e})') from e
         self._fd = self.port.fileno()
+        os.set_blocking(self._fd, False)
+        self._cut = False                # the last frame went out in part only
 
     def recv(self) -> bytes:
         """Bytes that came, waiting at most the poll time."""
@@ -66,8 +69,15 @@ class SerialTransport:
 
     def send(self, data: bytes) -> None:
         """Write without waiting (the port is non-blocking); a full buffer raises
-        BlockingIOError."""
-        os.write(self._fd, data)
+        BlockingIOError.  A frame that went out in part only is lost: the next one starts with
+        a delimiter, so that the board drops the part and decodes the next frame."""
+        if self._cut:
+            data = b'\x00' + data
+        n = os.write(self._fd, data)
+        self._cut = n < len(data)
+        if self._cut:
+            raise BlockingIOError(errno.EAGAIN, f'send buffer full: {n} of {len(data)} bytes '
+                                  'of a frame written')
 
     def close(self) -> None:
         self.port.close()

@@ -23,6 +23,7 @@ type    name        direction       fields
 from __future__ import annotations
 
 import struct
+from collections import deque
 from typing import NamedTuple, Union
 
 from cobs import cobs
@@ -224,29 +225,56 @@ class FrameReader:
 
 
 class SequenceCheck:
-    """Classifies 32-bit sequence numbers as they arrive: in order, after a gap (the missing
-    ones are counted as ``dropped``), a duplicate, or reordered (older than the newest).
+    """Classifies 32-bit sequence numbers as they arrive: in order, after a gap, a duplicate,
+    or late (older than the newest).
 
-    ``accept(seq)`` is True for a frame to use (the next one, or after a gap) and False for a
-    duplicate or reordered one, which is to be dropped.
+    ``accept(seq)`` is True for a frame to use (the next one, or after a gap) and False for an
+    older one, which is to be dropped: frames are never used out of order.  The counters:
+
+    * ``dropped``: numbers skipped by a gap that have not come since;
+    * ``reordered``: numbers that came after a newer one (late, or swapped on the way); one
+      that a gap had counted as dropped is taken off ``dropped`` if it comes within
+      :attr:`window` numbers of the newest;
+    * ``duplicated``: numbers that came again (within :attr:`window` of the newest).
     """
+
+    #: How far back (in sequence numbers) a missing number is remembered.
+    window = 1024
 
     def __init__(self) -> None:
         self.last: int | None = None
         self.dropped = self.duplicated = self.reordered = 0
+        self._span = 0                                # numbers from the first to the newest
+        self._missing: set[int] = set()
+        self._order: deque[int] = deque()         # the missing numbers, oldest first
 
     def accept(self, seq: int) -> bool:
-        """Count ``seq``; True unless it is a duplicate or older than the newest."""
+        """Count ``seq``; True if it is newer than every one before."""
         if self.last is None:
-            self.last = seq
+            self.last, self._span = seq, 0
             return True
         ahead = (seq - self.last) & 0xFFFFFFFF        # modulo 2**32: a wrap is in order
         if ahead == 0:
             self.duplicated += 1
             return False
         if ahead >= 0x80000000:
-            self.reordered += 1
+            behind = 0x100000000 - ahead
+            if seq in self._missing:
+                self._missing.discard(seq)
+                self.dropped -= 1
+                self.reordered += 1
+            elif behind <= min(self._span, self.window - 1):
+                self.duplicated += 1                   # it came already
+            else:
+                self.reordered += 1                    # before the first, or too late to tell
             return False
         self.dropped += ahead - 1
+        for k in range(max(1, ahead - self.window), ahead):
+            missing = (self.last + k) & 0xFFFFFFFF
+            self._missing.add(missing)
+            self._order.append(missing)
         self.last = seq
+        self._span = min(self._span + ahead, self.window)
+        while self._order and (seq - self._order[0]) & 0xFFFFFFFF >= self.window:
+            self._missing.discard(self._order.popleft())
         return True
