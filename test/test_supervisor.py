@@ -397,6 +397,21 @@ def test_vent_ramps_from_the_last_written_command_to_0_pa_over_safe_ramp_s():
     assert_vent_ramp(loop.run(400), COMMAND)
 
 
+def test_a_link_fault_vents_over_safe_ramp_s_without_samples():
+    """The driver's link fails while enabled: no sample comes, each period reports the fault
+    at its time, and the vent ramps on those times as it would on samples."""
+    loop = Loop().enabled()
+    t0 = loop.k * PERIOD_NS
+    p = []
+    for k in range(1, 400):
+        p.append(loop.sup.tick())
+        loop.sup.sensor_fault('I/O board link quiet', at_ns=t0 + k * PERIOD_NS)
+    assert loop.sup.state == FAULT
+    assert loop.sup.fault_reason == 'sensor fault: I/O board link quiet'
+    assert p[0] == COMMAND                       # the period before the fault
+    assert_vent_ramp(np.array(p[1:]), COMMAND)
+
+
 def test_hold_keeps_the_pressures_measured_on_entry():
     loop = Loop(safe_state='hold').enabled()
     measured = loop.sup.sample.measurement

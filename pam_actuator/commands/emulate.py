@@ -50,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
     """Open the link, print where it is, and emulate until Ctrl-C or --duration."""
     import yaml
 
+    from ..core.files import atomic_output
     from ..drivers.calibration import DEFAULT_CONFIG, config_from_data, load_config, parse_udp
     from ..drivers.emulator import Emulator, PtyLink, UdpLink, parse_faults
     from .record import check_duration
@@ -87,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
             data.pop('port', None)
             data.pop('udp', None)
             data = {('port' if args.serial else 'udp'): link.path, **data}
-            with open(args.write_config, 'w', encoding='utf-8') as f:
+            # whole or not at all: whoever waits for the file never reads half of it
+            with atomic_output(args.write_config, '--write-config', UsageError) as f:
                 f.write('# written by pam-actuator emulate; the calibration of the emulated '
                         'module\n')
                 yaml.safe_dump(data, f, sort_keys=False, default_flow_style=None, width=96)

@@ -561,7 +561,7 @@ class HardwareInterface(LocalTopics, LifecycleNode):
         try:
             self.driver.read()
         except LinkFault as e:
-            sup.sensor_fault(str(e))
+            sup.sensor_fault(str(e), self._now_ns())
         if sup.state == FAULT:
             self._write_command()
 
@@ -656,11 +656,16 @@ class HardwareInterface(LocalTopics, LifecycleNode):
         try:
             m = self.driver.read()
         except LinkFault as e:              # the driver's link to the sensors failed
-            sup.sensor_fault(str(e))
+            sup.sensor_fault(str(e), self._now_ns())
             return
         ns = (int(round(m.time_s * 1e9)) if self.lockstep
               else self.get_clock().now().nanoseconds)
         self.samples.publish(m, sup.on_sample(m, ns), self.driver)
+
+    def _now_ns(self) -> int | None:
+        """The loop's time for a period without a sample (the safe ramp's clock): the node
+        clock in real time, as the samples' stamps; None in lockstep (twin time)."""
+        return None if self.lockstep else self.get_clock().now().nanoseconds
 
     def _safe_write(self, pa: float, pb: float, why: str, stamp: int | None) -> None:
         """A write on the safe path (shutdown, or after a refused write); never raises."""

@@ -369,6 +369,9 @@ class Supervisor:
         self._stamp_index: OrderedDict[int, int] = OrderedDict()
         self._index = 0
         self._stamp_ns: int | None = None
+        #: the loop's newest time, ns: the newest sample's stamp, or a later failed read of a
+        #: link that went quiet or bad (the safe ramp runs on it while no sample comes)
+        self._time_ns: int | None = None
         self._measurement: Measurement | None = None
         self._written = (0.0, 0.0)
         self._safe_mode = config.safe_state
@@ -511,11 +514,18 @@ class Supervisor:
         self._written = _clamp(self._safe_command(), self._config.pressure_max_pa)
         return self._written
 
-    def sensor_fault(self, reason: str) -> tuple[float, float]:
+    def sensor_fault(self, reason: str, at_ns: int | None = None) -> tuple[float, float]:
         """A sensor fault found by the driver (its link to the sensors failed: ``reason``
         names how): counted as ``sensor``, latched as ``sensor fault: REASON`` unless a fault
-        is latched already; returns the safe command (Pa)."""
+        is latched already; returns the safe command (Pa).
+
+        ``at_ns`` is the time of the failed read (ns, on the samples' clock).  No sample comes
+        with a link fault, so the safe ramp runs on these times instead: the loop that reports
+        the fault every period vents over ``safe_ramp_s`` as it would with samples.
+        """
         self._counts['sensor'] += 1
+        if at_ns is not None:
+            self._time_ns = at_ns if self._time_ns is None else max(self._time_ns, at_ns)
         if self._state != FAULT:
             self._enter_safe(FAULT, f'sensor fault: {reason}')
         self._written = _clamp(self._safe_command(), self._config.pressure_max_pa)
@@ -612,6 +622,7 @@ class Supervisor:
         else:
             self._monitor(measurement, stamp_ns)
         self._stamp_ns = stamp_ns
+        self._time_ns = stamp_ns if self._time_ns is None else max(self._time_ns, stamp_ns)
         self._index += 1
         self._stamp_index[stamp_ns] = self._index
         if len(self._stamp_index) > _STAMPS_KEPT:
@@ -635,7 +646,7 @@ class Supervisor:
                              '' if why == 'cleanup' else why)
         ramp_s = 0.0 if self._safe_mode == 'hold' else self._config.safe_ramp_s
         period_ns = int(round(self._config.period_s * 1e9))
-        start = self._stamp_ns or 0
+        start = self._time_ns or 0
         pmax = self._config.pressure_max_pa
         out = []
         for k in range(int(math.ceil(ramp_s / self._config.period_s))):
@@ -680,7 +691,7 @@ class Supervisor:
         """Go to ``state`` (disabled or fault); the safe state starts at the newest sample."""
         self._reason = reason if state == FAULT else ''
         self._safe_mode = self._config.safe_state
-        self._safe_entry_ns = self._stamp_ns or 0
+        self._safe_entry_ns = self._time_ns or 0
         m = self._measurement
         self._safe_from = (_clamp((m.pressure_a_pa, m.pressure_b_pa),
                                   self._config.pressure_max_pa)
@@ -710,7 +721,7 @@ class Supervisor:
         if self._safe_mode == 'hold':
             return self._safe_from
         ramp = self._config.safe_ramp_s
-        t = ((self._stamp_ns or 0) if at_ns is None else at_ns) - self._safe_entry_ns
+        t = ((self._time_ns or 0) if at_ns is None else at_ns) - self._safe_entry_ns
         w = 1.0 if ramp <= 0.0 else min(max(t * 1e-9 / ramp, 0.0), 1.0)
         return _toward(self._safe_from, _safe_target(self._safe_mode, self._safe_from,
                                                      self._config), w)

@@ -1,0 +1,179 @@
+# Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
+"""``hardware_interface`` with ``driver:=ioboard`` in the test process, on ``pam-actuator
+emulate`` (a process of its own: the board, with the twin behind it, in real time).
+
+The node runs in a private rclpy Context, spun by the test, which answers each of the board's
+samples as the force controllers would (one pressure command per muscle, stamped with the
+sample), so that the node can be enabled and drive the muscles without the rest of the suite.
+A calibration file with a wrong unit or a missing channel is refused at configure and the
+node stays up, unconfigured; a corrupted-frame rate above ``crc_error_rate_max`` while enabled
+is a sensor fault and the node ramps into the safe state, which the board's own samples then
+show.  No test asserts a time.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+RATE_HZ = 500.0
+COMMAND_PA = (3.0e5, 2.5e5)
+CLI = [sys.executable, '-m', 'pam_actuator.cli']
+
+
+class Emulator:
+    """``pam-actuator emulate --serial`` in a process, and the driver_config it wrote (its
+    link timeouts raised for a shared machine, where the test process may pause)."""
+
+    def __init__(self, tmp_path: Path, *args: str) -> None:
+        self.config = tmp_path / 'board.yaml'
+        self.log = tmp_path / 'emulate.log'
+        self.proc = subprocess.Popen(
+            CLI + ['emulate', '--serial', *args, '--set', f'controller.rate_hz={RATE_HZ:g}',
+                   '--write-config', str(self.config), '--duration', '120'],
+            stdout=self.log.open('w'), stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 30
+        while not self.config.exists():
+            assert self.proc.poll() is None, self.log.read_text()
+            assert time.monotonic() < deadline, 'the emulator wrote no driver_config'
+            time.sleep(0.05)
+        text = self.config.read_text()
+        self.config.write_text(text.replace('link_timeout: 100 ms', 'link_timeout: 400 ms')
+                               .replace('board_watchdog: 100 ms', 'board_watchdog: 400 ms'))
+
+    def close(self) -> None:
+        self.proc.terminate()
+        self.proc.wait(10)
+
+
+def make_node(ctx, config: Path):
+    from pam_actuator.nodes.hardware_interface import HardwareInterface
+
+    return HardwareInterface(context=ctx, cli_args=[
+        '--ros-args', '-r', '__ns:=/ioboard_node', '-p', 'driver:=ioboard',
+        '-p', f'driver_config:={config}', '-p', 'autostart:=false',
+        '-p', f'controller.rate_hz:={RATE_HZ}', '-p', 'command_timeout_s:=0.25'])
+
+
+def spin(node, executor, seconds: float, until=lambda: False) -> None:
+    """Spin the node for ``seconds`` (or until ``until()``), answering each new sample."""
+    from sensor_msgs.msg import FluidPressure
+
+    end = time.monotonic() + seconds
+    answered = None
+    while time.monotonic() < end and not until():
+        executor.spin_once(timeout_sec=0.001)
+        sample = node.supervisor.sample
+        if sample is None or sample.stamp_ns == answered:
+            continue
+        answered = sample.stamp_ns
+        for subscription, p in zip(node.sub_cmd, COMMAND_PA):
+            msg = FluidPressure()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(sample.stamp_ns, 10 ** 9)
+            msg.fluid_pressure = p
+            subscription.callback(msg)
+
+
+@pytest.fixture
+def executor(ros_context):
+    from rclpy.executors import SingleThreadedExecutor
+
+    ex = SingleThreadedExecutor(context=ros_context)
+    yield ex
+    ex.shutdown()
+
+
+@pytest.mark.parametrize('change, message', [
+    (('load_cell_a: {gain: 1000 N/V, offset: 1 V}', 'load_cell_a: {gain: 1000 N/bar, '
+      'offset: 1 V}'), "calibration.load_cell_a.gain = '1000 N/bar': unit 'N/bar'"),
+    (('  load_cell_b: {gain: 1000 N/V, offset: 1 V}\n', ''),
+     'calibration.load_cell_b: missing'),
+])
+def test_a_bad_calibration_is_refused_at_configure_and_the_node_stays_up(
+        tmp_path, ros_context, executor, change, message):
+    emu = Emulator(tmp_path)
+    try:
+        good = emu.config.read_text()
+        assert change[0] in good
+        bad = tmp_path / 'bad.yaml'
+        bad.write_text(good.replace(*change))
+        node = make_node(ros_context, bad)
+        executor.add_node(node)
+        try:
+            assert node.trigger_configure() == TransitionCallbackReturn.FAILURE
+            assert node.lifecycle_state() == 'unconfigured' and not node.driver_open
+            error = node._configure_error
+            assert message in error and str(bad) in error and '\n' not in error, error
+            spin(node, executor, 0.2)                   # up, silent, nothing written
+            assert len(node.written) == 0
+            # the file put right, the same node configures on the board
+            bad.write_text(good)
+            assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+            spin(node, executor, 10.0, until=lambda: node.driver.samples > 50)
+            assert node.driver.samples > 50 and node.lifecycle_state() == 'inactive'
+        finally:
+            executor.remove_node(node)
+            node.destroy_node()
+    finally:
+        emu.close()
+    assert 'handshake: watchdog 400 ms' in emu.log.read_text()
+
+
+def test_corrupted_frames_above_the_rate_put_an_enabled_node_in_its_safe_state(
+        tmp_path, ros_context, executor):
+    from pam_actuator.drivers import protocol as P
+
+    # clean for 3 s after the handshake, then a quarter of the samples corrupted and a tenth
+    # dropped, reordered or late: far above crc_error_rate_max 0.02 over crc_window 500
+    emu = Emulator(tmp_path, '--fault', 'after=3', '--fault', 'corrupt=0.25', '--fault',
+                   'drop=0.1', '--fault', 'reorder=0.1', '--fault', 'delay=5',
+                   '--fault', 'late=0.1')
+    try:
+        node = make_node(ros_context, emu.config)
+        executor.add_node(node)
+        try:
+            assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+            assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
+            sup, driver = node.supervisor, node.driver
+            spin(node, executor, 10.0, until=lambda: sup.answered())
+            ok, why = node._enable(type('Request', (), {'data': True})())
+            assert ok, why
+            spin(node, executor, 20.0, until=lambda: sup.state != 'enabled')
+            assert sup.state == 'fault', sup.state
+            assert sup.fault_reason.startswith('sensor fault: I/O board link on '), \
+                sup.fault_reason
+            assert 'above crc_error_rate_max 0.02' in sup.fault_reason
+            enabled = [r for r in node.written if r[3] == 'enabled']
+            assert enabled and enabled[-1][1:3] == pytest.approx(COMMAND_PA)
+            start = len(node.written)
+            # the safe ramp (safe_ramp_s 0.2 s), then the valves at 0 and the air out
+            spin(node, executor, 1.5)
+            safe = list(node.written)[start:]
+            assert safe and all(r[3] == 'fault' for r in safe)
+            pa = [r[1] for r in safe]
+            assert all(b <= a for a, b in zip(pa, pa[1:])) and pa[-1] == 0.0
+            sample, _ = driver.latest_sample()
+            cal = driver.cal
+            measured = [v.pressure_pa(cal.adc_volts(code))
+                        for v, code in zip(cal.valves, sample.adc[:2])]
+            assert max(measured) < 0.2e5, measured      # the board's reading: vented
+            assert not sample.status & P.STATUS_WATCHDOG  # the node commanded it, not the board
+            d = driver.diagnostics()
+            assert d['ioboard_bad_crc'] + d['ioboard_bad_cobs'] + d['ioboard_bad_length'] > 0
+            assert d['ioboard_dropped'] > 0 and d['ioboard_reordered'] > 0
+            assert node._callback_faults == 0
+        finally:
+            executor.remove_node(node)
+            node.destroy_node()
+    finally:
+        emu.close()
