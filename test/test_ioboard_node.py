@@ -33,7 +33,8 @@ CLI = [sys.executable, '-m', 'pam_actuator.cli']
 
 class Emulator:
     """``pam-actuator emulate --serial`` in a process, and the driver_config it wrote (its
-    link timeouts raised for a shared machine, where the test process may pause)."""
+    link timeout raised for a shared machine, where the test process may pause; the board's
+    watchdog above it, so that a quiet link is the node's fault to find, not the board's)."""
 
     def __init__(self, tmp_path: Path, *args: str) -> None:
         self.config = tmp_path / 'board.yaml'
@@ -49,7 +50,7 @@ class Emulator:
             time.sleep(0.05)
         text = self.config.read_text()
         self.config.write_text(text.replace('link_timeout: 100 ms', 'link_timeout: 400 ms')
-                               .replace('board_watchdog: 100 ms', 'board_watchdog: 400 ms'))
+                               .replace('board_watchdog: 100 ms', 'board_watchdog: 1000 ms'))
 
     def close(self) -> None:
         self.proc.terminate()
@@ -93,31 +94,36 @@ def executor(ros_context):
     ex.shutdown()
 
 
-@pytest.mark.parametrize('change, message', [
+#: A wrong unit, a missing channel: what is changed in the emulator's file, and the refusal.
+BAD_FILES = [
     (('load_cell_a: {gain: 1000 N/V, offset: 1 V}', 'load_cell_a: {gain: 1000 N/bar, '
       'offset: 1 V}'), "calibration.load_cell_a.gain = '1000 N/bar': unit 'N/bar'"),
     (('  load_cell_b: {gain: 1000 N/V, offset: 1 V}\n', ''),
      'calibration.load_cell_b: missing'),
-])
+]
+
+
 def test_a_bad_calibration_is_refused_at_configure_and_the_node_stays_up(
-        tmp_path, ros_context, executor, change, message):
+        tmp_path, ros_context, executor):
     emu = Emulator(tmp_path)
     try:
         good = emu.config.read_text()
-        assert change[0] in good
-        bad = tmp_path / 'bad.yaml'
-        bad.write_text(good.replace(*change))
-        node = make_node(ros_context, bad)
+        path = tmp_path / 'bad.yaml'
+        path.write_text(good)
+        node = make_node(ros_context, path)
         executor.add_node(node)
         try:
-            assert node.trigger_configure() == TransitionCallbackReturn.FAILURE
-            assert node.lifecycle_state() == 'unconfigured' and not node.driver_open
-            error = node._configure_error
-            assert message in error and str(bad) in error and '\n' not in error, error
-            spin(node, executor, 0.2)                   # up, silent, nothing written
-            assert len(node.written) == 0
+            for change, message in BAD_FILES:
+                assert change[0] in good
+                path.write_text(good.replace(*change))
+                assert node.trigger_configure() == TransitionCallbackReturn.FAILURE
+                assert node.lifecycle_state() == 'unconfigured' and not node.driver_open
+                error = node._configure_error
+                assert message in error and str(path) in error and '\n' not in error, error
+                spin(node, executor, 0.2)                   # up, silent, nothing written
+                assert len(node.written) == 0
             # the file put right, the same node configures on the board
-            bad.write_text(good)
+            path.write_text(good)
             assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
             spin(node, executor, 10.0, until=lambda: node.driver.samples > 50)
             assert node.driver.samples > 50 and node.lifecycle_state() == 'inactive'
@@ -126,18 +132,26 @@ def test_a_bad_calibration_is_refused_at_configure_and_the_node_stays_up(
             node.destroy_node()
     finally:
         emu.close()
-    assert 'handshake: watchdog 400 ms' in emu.log.read_text()
+    assert 'handshake: watchdog 1000 ms' in emu.log.read_text()
 
 
-def test_corrupted_frames_above_the_rate_put_an_enabled_node_in_its_safe_state(
-        tmp_path, ros_context, executor):
+#: --fault options, and how the fault is named: clean for 2 s after the handshake, then a
+#: quarter of the samples corrupted and a tenth dropped, reordered or late (far above
+#: crc_error_rate_max 0.02 over crc_window 500), or no sample at all
+LINK_FAULTS = {
+    'bad frames': (['after=2', 'corrupt=0.25', 'drop=0.1', 'reorder=0.1', 'delay=5', 'late=0.1'],
+                   'above crc_error_rate_max 0.02'),
+    'quiet': (['stop=2'], 'link_timeout 400 ms'),
+}
+
+
+@pytest.mark.parametrize('kind', LINK_FAULTS)
+def test_a_failing_link_puts_an_enabled_node_in_its_safe_state(
+        tmp_path, ros_context, executor, kind):
     from pam_actuator.drivers import protocol as P
 
-    # clean for 3 s after the handshake, then a quarter of the samples corrupted and a tenth
-    # dropped, reordered or late: far above crc_error_rate_max 0.02 over crc_window 500
-    emu = Emulator(tmp_path, '--fault', 'after=3', '--fault', 'corrupt=0.25', '--fault',
-                   'drop=0.1', '--fault', 'reorder=0.1', '--fault', 'delay=5',
-                   '--fault', 'late=0.1')
+    faults, reason = LINK_FAULTS[kind]
+    emu = Emulator(tmp_path, *(a for f in faults for a in ('--fault', f)))
     try:
         node = make_node(ros_context, emu.config)
         executor.add_node(node)
@@ -150,27 +164,33 @@ def test_corrupted_frames_above_the_rate_put_an_enabled_node_in_its_safe_state(
             assert ok, why
             spin(node, executor, 20.0, until=lambda: sup.state != 'enabled')
             assert sup.state == 'fault', sup.state
-            assert sup.fault_reason.startswith('sensor fault: I/O board link on '), \
+            assert sup.fault_reason.startswith('sensor fault: I/O board link '), \
                 sup.fault_reason
-            assert 'above crc_error_rate_max 0.02' in sup.fault_reason
+            assert reason in sup.fault_reason, sup.fault_reason
             enabled = [r for r in node.written if r[3] == 'enabled']
             assert enabled and enabled[-1][1:3] == pytest.approx(COMMAND_PA)
             start = len(node.written)
-            # the safe ramp (safe_ramp_s 0.2 s), then the valves at 0 and the air out
+            # the safe ramp (safe_ramp_s 0.2 s, on the node clock) to 0 Pa, written on, samples
+            # or not (how many writes a loaded machine lets through is not the point here)
             spin(node, executor, 1.5)
             safe = list(node.written)[start:]
-            assert safe and all(r[3] == 'fault' for r in safe)
+            assert len(safe) > 10 and all(r[3] == 'fault' for r in safe)
             pa = [r[1] for r in safe]
             assert all(b <= a for a, b in zip(pa, pa[1:])) and pa[-1] == 0.0
-            sample, _ = driver.latest_sample()
-            cal = driver.cal
-            measured = [v.pressure_pa(cal.adc_volts(code))
-                        for v, code in zip(cal.valves, sample.adc[:2])]
-            assert max(measured) < 0.2e5, measured      # the board's reading: vented
-            assert not sample.status & P.STATUS_WATCHDOG  # the node commanded it, not the board
             d = driver.diagnostics()
-            assert d['ioboard_bad_crc'] + d['ioboard_bad_cobs'] + d['ioboard_bad_length'] > 0
-            assert d['ioboard_dropped'] > 0 and d['ioboard_reordered'] > 0
+            if kind == 'bad frames':
+                # the board's own readings: vented, by the node's commands, not its watchdog
+                sample, _ = driver.latest_sample()
+                cal = driver.cal
+                measured = [v.pressure_pa(cal.adc_volts(code))
+                            for v, code in zip(cal.valves, sample.adc[:2])]
+                assert max(measured) < 0.2e5, measured
+                assert not sample.status & P.STATUS_WATCHDOG
+                assert d['ioboard_bad_crc'] + d['ioboard_bad_cobs'] + d['ioboard_bad_length'] > 0
+                assert d['ioboard_dropped'] > 0 and d['ioboard_reordered'] > 0
+            else:
+                # the board got the ramp's commands: its watchdog did not trip
+                assert 'board watchdog' not in emu.log.read_text(), emu.log.read_text()
             assert node._callback_faults == 0
         finally:
             executor.remove_node(node)
