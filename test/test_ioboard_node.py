@@ -137,11 +137,13 @@ def test_a_bad_calibration_is_refused_at_configure_and_the_node_stays_up(
 
 #: --fault options, and how the fault is named: clean for 2 s after the handshake, then a
 #: quarter of the samples corrupted and a tenth dropped, reordered or late (far above
-#: crc_error_rate_max 0.02 over crc_window 500), or no sample at all
+#: crc_error_rate_max 0.02 over crc_window 500), or no sample at all, or a board that no
+#: longer reads the node's commands (its watchdog vents; the node's send buffer fills)
 LINK_FAULTS = {
     'bad frames': (['after=2', 'corrupt=0.25', 'drop=0.1', 'reorder=0.1', 'delay=5', 'late=0.1'],
-                   'above crc_error_rate_max 0.02'),
-    'quiet': (['stop=2'], 'link_timeout 400 ms'),
+                   'link on /dev/', 'above crc_error_rate_max 0.02'),
+    'quiet': (['stop=2'], 'link quiet on /dev/', 'link_timeout 400 ms'),
+    'deaf': (['deaf=2'], 'watchdog tripped', 'no command for 1000 ms, the board vented'),
 }
 
 
@@ -150,7 +152,7 @@ def test_a_failing_link_puts_an_enabled_node_in_its_safe_state(
         tmp_path, ros_context, executor, kind):
     from pam_actuator.drivers import protocol as P
 
-    faults, reason = LINK_FAULTS[kind]
+    faults, start_text, reason = LINK_FAULTS[kind]
     emu = Emulator(tmp_path, *(a for f in faults for a in ('--fault', f)))
     try:
         node = make_node(ros_context, emu.config)
@@ -164,7 +166,7 @@ def test_a_failing_link_puts_an_enabled_node_in_its_safe_state(
             assert ok, why
             spin(node, executor, 20.0, until=lambda: sup.state != 'enabled')
             assert sup.state == 'fault', sup.state
-            assert sup.fault_reason.startswith('sensor fault: I/O board link '), \
+            assert sup.fault_reason.startswith(f'sensor fault: I/O board {start_text}'), \
                 sup.fault_reason
             assert reason in sup.fault_reason, sup.fault_reason
             enabled = [r for r in node.written if r[3] == 'enabled']
@@ -173,24 +175,35 @@ def test_a_failing_link_puts_an_enabled_node_in_its_safe_state(
             # the safe ramp (safe_ramp_s 0.2 s, on the node clock) to 0 Pa, written on, samples
             # or not (how many writes a loaded machine lets through is not the point here)
             spin(node, executor, 1.5)
+            if kind == 'deaf':
+                # the pty's buffer fills (about 1500 commands): the writes are lost, counted,
+                # and the loop goes on ticking on the samples
+                spin(node, executor, 20.0, until=lambda: driver.send_errors > 0)
+                n, errors = driver.samples, driver.send_errors
+                spin(node, executor, 0.5)
+                assert errors > 0 and driver.send_errors > errors and driver.samples > n
             safe = list(node.written)[start:]
             assert len(safe) > 10 and all(r[3] == 'fault' for r in safe)
             pa = [r[1] for r in safe]
             assert all(b <= a for a, b in zip(pa, pa[1:])) and pa[-1] == 0.0
             d = driver.diagnostics()
-            if kind == 'bad frames':
-                # the board's own readings: vented, by the node's commands, not its watchdog
+            if kind == 'quiet':
+                # the board got the ramp's commands: its watchdog did not trip
+                assert 'board watchdog' not in emu.log.read_text(), emu.log.read_text()
+            else:
+                # the board's own readings: vented, by the node's commands or by its watchdog
                 sample, _ = driver.latest_sample()
                 cal = driver.cal
                 measured = [v.pressure_pa(cal.adc_volts(code))
                             for v, code in zip(cal.valves, sample.adc[:2])]
                 assert max(measured) < 0.2e5, measured
-                assert not sample.status & P.STATUS_WATCHDOG
+                assert bool(sample.status & P.STATUS_WATCHDOG) == (kind == 'deaf')
+            if kind == 'bad frames':
                 assert d['ioboard_bad_crc'] + d['ioboard_bad_cobs'] + d['ioboard_bad_length'] > 0
                 assert d['ioboard_dropped'] > 0 and d['ioboard_reordered'] > 0
-            else:
-                # the board got the ramp's commands: its watchdog did not trip
-                assert 'board watchdog' not in emu.log.read_text(), emu.log.read_text()
+            if kind == 'deaf':
+                assert d['ioboard_send_errors'] == driver.send_errors
+                assert 'board watchdog: no command for 1000 ms: vented' in emu.log.read_text()
             assert node._callback_faults == 0
         finally:
             executor.remove_node(node)
