@@ -383,9 +383,9 @@ def write_calibration(config: IoBoardConfig, changes: Mapping[tuple[str, str], s
 
     Only the replaced values change: the comments, the order, the flow or block style and the
     line breaks stay as the user wrote them.  Each value is rewritten in place at the position
-    ``ruamel.yaml`` gives for it; should the text there not be the value read (an alias, a
-    value over several lines), the whole document is written by ``ruamel.yaml``'s round trip
-    instead, which keeps the comments and the order but may rewrap long lines.
+    ``ruamel.yaml`` gives for it; should the text there not be the value read (a value over
+    several lines, an escape in quotes), the whole document is written by ``ruamel.yaml``'s
+    round trip instead, which keeps the comments and the order but may rewrap long lines.
 
     Parameters
     ----------
@@ -399,7 +399,9 @@ def write_calibration(config: IoBoardConfig, changes: Mapping[tuple[str, str], s
     Raises
     ------
     ParameterError
-        The new values make the file invalid (one line, as :func:`load_config`).
+        The new values make the file invalid, or a changed value is shared with another
+        through a YAML alias, or the file cannot be read again (one line, as
+        :func:`load_config`).
     """
     import io
 
@@ -408,7 +410,11 @@ def write_calibration(config: IoBoardConfig, changes: Mapping[tuple[str, str], s
     from ruamel.yaml.error import YAMLError
 
     if text is None:
-        text = Path(config.path).read_text(encoding='utf-8')
+        try:
+            text = Path(config.path).read_text(encoding='utf-8')
+        except (OSError, UnicodeDecodeError) as e:
+            raise ParameterError(f'{config.path}: cannot read it again to rewrite it ({e})') \
+                from e
     rt = YAML()                                   # round trip: comments and layout kept
     rt.preserve_quotes = True
     try:

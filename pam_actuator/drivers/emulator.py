@@ -134,7 +134,7 @@ class LinkFaults:
     """What the emulated board does wrong (see :data:`FAULT_KINDS`); 0 / None: nothing.
 
     Probabilities are per sample frame, drawn independently; ``delay`` in ms; ``after``,
-    ``stop`` and ``watchdog`` in s after the handshake.
+    ``stop``, ``deaf`` and ``watchdog`` in s after the handshake.
     """
 
     drop: float = 0.0
