@@ -526,8 +526,8 @@ def pacing_ab(duration_s: float, rate_hz: float = 500.0, rounds: int = 2) -> dic
 
 
 def _joint_children(namespace: str, rate_hz: float, priority: int = 0,
-                    composed: bool = False,
-                    inner_over_dds: bool = False) -> list[tuple[str, list[str]]]:
+                    composed: bool = False, inner_over_dds: bool = False,
+                    hardware: dict | None = None) -> list[tuple[str, list[str]]]:
     if composed:
         from ..nodes.composition import DDS_ONLY_FLAG
         from ..tools.suite import composed_args
@@ -535,9 +535,9 @@ def _joint_children(namespace: str, rate_hz: float, priority: int = 0,
         argv = ([sys.executable, '-m', 'pam_actuator.nodes.composition']
                 + ([DDS_ONLY_FLAG] if inner_over_dds else [])) + composed_args(
             namespace, _params_files(rate_hz, priority),
-            {'hardware_interface': {'auto_enable': True}})
+            {'hardware_interface': {'auto_enable': True, **(hardware or {})}})
         return [('composed', argv)]
-    return _suite_children(namespace, rate_hz, priority)
+    return _suite_children(namespace, rate_hz, priority, hardware=hardware)
 
 
 def suite_alone(duration_s: float, rate_hz: float = 1000.0, priority: int = 0,
@@ -574,6 +574,29 @@ def suite_alone(duration_s: float, rate_hz: float = 1000.0, priority: int = 0,
                         f'{pre}alone_periods': s['periods'],
                         f'{pre}alone_samples': s['samples'],
                         f'{pre}alone_samples_answered': s['samples_answered']})
+    return out
+
+
+def composed_cpu(duration_s: float, rate_hz: float = 500.0,
+                 hardware: dict | None = None) -> dict:
+    """One composition alone at ``rate_hz``: the CPU fraction of one core its process takes
+    (utime + stime over the window / the window), its CPU time per tick it made (us; a loaded
+    machine that makes it skip ticks lowers the fraction, not this), its deadline-miss
+    fraction and tick rate; ``errors``.  ``hardware``: more parameters of its hardware
+    interface."""
+    ns = '/bench_cpu'
+    r = _run({ns: _joint_children(ns, rate_hz, composed=True, hardware=hardware)},
+             {ns: rate_hz}, duration_s, _log_dir())
+    out: dict = {'errors': r['errors'], 'cpu_per_joint': None, 'cpu_us_per_tick': None,
+                 'deadline_miss_fraction': None, 'tick_rate_hz': None}
+    if ns in r and 'composed' in r[ns]['cpu_percent']:
+        s = r[ns]
+        cpu = s['cpu_percent']['composed'] / 100.0
+        out.update({'cpu_per_joint': cpu,
+                    'cpu_us_per_tick': (cpu / s['tick_rate_hz'] * 1e6 if s['tick_rate_hz']
+                                        else None),
+                    'deadline_miss_fraction': s['deadline_miss_fraction'],
+                    'tick_rate_hz': s['tick_rate_hz']})
     return out
 
 

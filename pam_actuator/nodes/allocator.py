@@ -33,9 +33,9 @@ from ..core.params import SPEC
 from .. import topics
 from ..topics import NODE_NAMES
 from .authority import VerifiedState
-from .common import (Throttle, all_finite, end_process, guard_services, qos_diagnostics,
-                     qos_latched, qos_sample, qos_setpoint_input, report_callback_fault,
-                     run_node, stamp_ns, status)
+from .common import (Throttle, all_finite, end_process, guard_services, heard,
+                     qos_diagnostics, qos_latched, qos_sample, qos_setpoint_input,
+                     report_callback_fault, run_node, stamp_ns, status)
 from .local import LocalTopics
 from .params import NodeParameters
 
@@ -371,7 +371,8 @@ class AllocatorNode(LocalTopics, Node):
         k = self.allocator.stiffness_estimate(pressures[0], pressures[1], theta)
         if math.isfinite(k):
             self._k_est = k
-            self.pub_k_est.publish(self._Float64(data=k))
+            if heard(self.pub_k_est):
+                self.pub_k_est.publish(self._Float64(data=k))
 
     # -- diagnostics ----------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:

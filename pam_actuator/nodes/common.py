@@ -26,8 +26,8 @@ from typing import Any, Callable, Iterable, NoReturn
 
 from ..core.params import ParameterError
 
-__all__ = ['qos_sample', 'qos_latched', 'qos_command', 'qos_diagnostics', 'is_latched', 'stamp_ns',
-           'to_time_msg', 'all_finite', 'Throttle', 'status', 'make_executor',
+__all__ = ['qos_sample', 'qos_latched', 'qos_command', 'qos_diagnostics', 'is_latched', 'heard',
+           'stamp_ns', 'to_time_msg', 'all_finite', 'Throttle', 'status', 'make_executor',
            'set_realtime_priority', 'run_node', 'run_nodes', 'end_process', 'shutting_down',
            'spin_once_paced', 'SPIN_WAIT_S', 'guard_services']
 
@@ -84,6 +84,20 @@ def is_latched(profile) -> bool:
 
     return (isinstance(profile, QoSProfile)
             and profile.durability == DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def heard(publisher) -> bool:
+    """True if a message published now on ``publisher`` (a volatile topic's) reaches anyone.
+
+    The middleware drops a volatile message that no subscription matches, so a message
+    nobody would get need not be computed, built or handed to the middleware: a topic that
+    only a recorder or a user reads (``valve_commands``, ``twin/*``, ``stiffness_estimate``)
+    costs nothing while nobody subscribes, and is published in full from the moment someone
+    does (the count is the middleware's matched subscriptions, plus those in the process
+    with :mod:`pam_actuator.nodes.local`).  Not for a latched topic: a late joiner must
+    get its last message.
+    """
+    return publisher.get_subscription_count() > 0
 
 
 def stamp_ns(stamp) -> int:

@@ -71,9 +71,9 @@ from ..supervisor.pacing import Pacer
 from ..supervisor.supervisor import (DISABLED, ENABLED, FAULT, MUSCLES, Supervisor,
                                      SupervisorConfig, Verdict)
 from .. import topics
-from .common import (Throttle, end_process, guard_services, qos_command, qos_diagnostics,
-                     qos_latched, qos_sample, report_callback_fault, run_node, stamp_ns,
-                     status, to_time_msg)
+from .common import (Throttle, end_process, guard_services, heard, qos_command,
+                     qos_diagnostics, qos_latched, qos_sample, report_callback_fault, run_node,
+                     stamp_ns, status, to_time_msg)
 from ..drivers.base import LinkFault, load_driver
 from .authority import SoleSource
 from .local import LocalTopics
@@ -183,7 +183,7 @@ class SampleTopics:
                                                list(g.rates(rate)), [m.force_a_n, m.force_b_n]))
         self.pressures.publish(self._joint_state(stamp, names, [], [],
                                                  [m.pressure_a_pa, m.pressure_b_pa]))
-        if self._with_truth:
+        if self._with_truth and (heard(self.truth) or heard(self.k_true)):
             t = driver.truth()
             self.truth.publish(self._joint_state(
                 stamp, [topics.JOINT_NAME, *names], [t.theta_rad, *g.lengths(t.theta_rad)],
@@ -194,8 +194,9 @@ class SampleTopics:
     def publish_applied(self, ns: int, pa: float, pb: float) -> None:
         """What was just written to the valves (Pa), stamped with the newest sample: what a
         user echoes is what the valves got, whatever the controllers asked for."""
-        self.applied.publish(self._joint_state(to_time_msg(ns), list(topics.MUSCLE_NAMES), [],
-                                               [], [pa, pb]))
+        if heard(self.applied):
+            self.applied.publish(self._joint_state(to_time_msg(ns), list(topics.MUSCLE_NAMES),
+                                                   [], [], [pa, pb]))
 
     def _joint_state(self, stamp, names, position, velocity, effort):
         msg = self._JointState()
