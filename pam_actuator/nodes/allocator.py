@@ -33,7 +33,7 @@ from ..core.params import SPEC
 from .. import topics
 from ..topics import NODE_NAMES
 from .authority import VerifiedState
-from .common import (Throttle, all_finite, end_process, guard_services, heard,
+from .common import (ClockNs, Throttle, all_finite, end_process, guard_services, heard,
                      qos_diagnostics, qos_latched, qos_sample, qos_setpoint_input,
                      report_callback_fault, run_node, stamp_ns, status)
 from .local import LocalTopics
@@ -63,6 +63,7 @@ class AllocatorNode(LocalTopics, Node):
 
     def __init__(self, node_name: str = 'allocator', **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
+        self._clock_ns = ClockNs(self.get_clock())
         self.params = NodeParameters(self, PARAMETERS, apply=self._apply)
         self.allocator = Allocator.from_settings(self.params.settings)
         self.dt_s = 1.0 / self.params['controller.rate_hz']
@@ -163,7 +164,7 @@ class AllocatorNode(LocalTopics, Node):
         the flood does not starve the samples; counted (``faults_setpoint_flood``).  The rate
         is per second of the node clock: in lockstep the loop's own time, in which a suite
         that runs faster than real time gets its setpoints at the control rate."""
-        now = self.get_clock().now().nanoseconds * 1e-9
+        now = self._now_ns() * 1e-9
         window = self._flood[which]
         if now - window[0] > self.FLOOD_WINDOW_S:
             window[0], window[1] = now, 0
@@ -266,7 +267,7 @@ class AllocatorNode(LocalTopics, Node):
         return False
 
     def _now_ns(self) -> int:
-        return self.get_clock().now().nanoseconds
+        return self._clock_ns()
 
     def _callback_fault(self, where: str, e: Exception) -> None:
         if report_callback_fault(self, where, e, self._throttle):

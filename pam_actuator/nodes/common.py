@@ -22,14 +22,15 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from typing import Any, Callable, Iterable, NoReturn
 
 from ..core.params import ParameterError
 
 __all__ = ['qos_sample', 'qos_latched', 'qos_command', 'qos_diagnostics', 'is_latched', 'heard',
-           'stamp_ns', 'to_time_msg', 'all_finite', 'Throttle', 'status', 'make_executor',
-           'set_realtime_priority', 'run_node', 'run_nodes', 'end_process', 'shutting_down',
-           'spin_once_paced', 'SPIN_WAIT_S', 'guard_services']
+           'ClockNs', 'stamp_ns', 'to_time_msg', 'all_finite', 'Throttle', 'status',
+           'make_executor', 'set_realtime_priority', 'run_node', 'run_nodes', 'end_process',
+           'shutting_down', 'spin_once_paced', 'SPIN_WAIT_S', 'guard_services']
 
 
 def _qos(depth: int, latched: bool):
@@ -98,6 +99,42 @@ def heard(publisher) -> bool:
     get its last message.
     """
     return publisher.get_subscription_count() > 0
+
+
+class ClockNs:
+    """``clock.now().nanoseconds`` of a node's ROS clock, without building a ``Time``.
+
+    While ROS time is not active (no ``use_sim_time``) rcl's ROS clock is the system clock
+    (``CLOCK_REALTIME``, which :func:`time.time_ns` reads); while it is (lockstep), the clock's
+    own ``now()``.  A jump callback on the clock's change keeps which of the two applies.
+    rclpy's ``now()`` costs about 2 us (a ``Time`` built per call), ``time.time_ns()`` about
+    0.05 us; a composed joint asks it about ten times per control period.
+
+    Parameters
+    ----------
+    clock : rclpy.clock.ROSClock
+        ``node.get_clock()``.
+    """
+
+    def __init__(self, clock) -> None:
+        from rclpy.clock import JumpThreshold
+
+        self._clock = clock
+        self._ros_time = bool(clock.ros_time_is_active)
+        #: Kept: the callback lives as long as its handle.
+        self._jump = clock.create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=None, on_clock_change=True),
+            post_callback=self._changed)
+
+    def _changed(self, jump) -> None:
+        """ROS time was activated or deactivated."""
+        self._ros_time = bool(self._clock.ros_time_is_active)
+
+    def __call__(self) -> int:
+        """The clock's present time, ns."""
+        if self._ros_time:
+            return self._clock.now().nanoseconds
+        return time.time_ns()
 
 
 def stamp_ns(stamp) -> int:

@@ -50,8 +50,8 @@ from ..core.params import SPEC, ParameterError, muscle_keys
 from .. import topics
 from ..topics import NODE_NAMES
 from .authority import VerifiedState
-from .common import (StampMatcher, Throttle, all_finite, end_process, guard_services,
-                     qos_command, qos_diagnostics, qos_latched, qos_sample,
+from .common import (ClockNs, StampMatcher, Throttle, all_finite, end_process,
+                     guard_services, qos_command, qos_diagnostics, qos_latched, qos_sample,
                      report_callback_fault, run_node, stamp_ns, status)
 from .local import LocalTopics
 from .params import NODE_SPEC, NodeParameters
@@ -89,6 +89,8 @@ class ForceControllerNode(LocalTopics, LifecycleNode):
 
     def __init__(self, node_name: str = 'force_controller', **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
+        #: The node clock's time, ns (``get_clock().now().nanoseconds``, cheaper).
+        self._now_ns = ClockNs(self.get_clock())
         overrides = getattr(self, '_parameter_overrides', {})
         raw = overrides['muscle'].value if 'muscle' in overrides else ''
         self.muscle = NODE_SPEC['muscle'].validate(raw)
@@ -278,7 +280,7 @@ class ForceControllerNode(LocalTopics, LifecycleNode):
         """A stamp within ``stamp_tolerance_s`` of the node clock (unchecked before a
         simulated clock has started); else refused and counted: a stamp far in the future
         would otherwise become the newest sample or reference for good."""
-        now = self.get_clock().now().nanoseconds
+        now = self._now_ns()
         if now == 0:
             return True
         tolerance_ns = self.params['stamp_tolerance_s'] * 1e9
@@ -299,7 +301,7 @@ class ForceControllerNode(LocalTopics, LifecycleNode):
 
     def _answer(self, ns: int, entry: dict) -> None:
         self._last_sample_ns = ns
-        age_s = (self.get_clock().now().nanoseconds - ns) * 1e-9
+        age_s = (self._now_ns() - ns) * 1e-9
         limit_s = self.params['sample_timeout_periods'] * self.dt_s
         if age_s > limit_s:
             self.stale += 1
@@ -333,7 +335,7 @@ class ForceControllerNode(LocalTopics, LifecycleNode):
     def _publish_diagnostics(self) -> None:
         """Commands, saturation, staleness, fault counters."""
         try:
-            now = self.get_clock().now().nanoseconds
+            now = self._now_ns()
             limit_s = self.params['sample_timeout_periods'] * self.dt_s
             age = None if self._last_sample_ns is None else (now - self._last_sample_ns) * 1e-9
             stale = self._stale_now or (age is not None and age > limit_s

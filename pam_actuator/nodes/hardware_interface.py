@@ -71,7 +71,7 @@ from ..supervisor.pacing import Pacer
 from ..supervisor.supervisor import (DISABLED, ENABLED, FAULT, MUSCLES, Supervisor,
                                      SupervisorConfig, Verdict)
 from .. import topics
-from .common import (Throttle, end_process, guard_services, heard, qos_command,
+from .common import (ClockNs, Throttle, end_process, guard_services, heard, qos_command,
                      qos_diagnostics, qos_latched, qos_sample, report_callback_fault, run_node,
                      stamp_ns, status, to_time_msg)
 from ..drivers.base import LinkFault, load_driver
@@ -237,6 +237,8 @@ class HardwareInterface(LocalTopics, LifecycleNode):
 
     def __init__(self, node_name: str = 'hardware_interface', **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
+        #: The node clock's time, ns (``get_clock().now().nanoseconds``, cheaper).
+        self._now_ns = ClockNs(self.get_clock())
         self.params = NodeParameters(self, PARAMETERS, apply=self._apply, read_only=_READ_ONLY)
         self.lockstep = bool(self.params['lockstep']
                              or self.get_parameter('use_sim_time').value)
@@ -660,7 +662,7 @@ class HardwareInterface(LocalTopics, LifecycleNode):
             sup.sensor_fault(str(e))
             return
         ns = (int(round(m.time_s * 1e9)) if self.lockstep
-              else self.get_clock().now().nanoseconds)
+              else self._now_ns())
         self.samples.publish(m, sup.on_sample(m, ns), self.driver)
 
     def _safe_write(self, pa: float, pb: float, why: str, stamp: int | None) -> None:
