@@ -171,6 +171,10 @@ def test_deadline_and_joints_phases_measure_processes_and_composition(tmp_path):
         trials = res[f'{pre}max_joints_trials']
         assert trials and trials[0]['joints'] == 1
         assert res[f'{pre}max_joints_500hz'] in (0, 1)
+        assert all(c is None or c > 0 for c in trials[0]['cpu_per_joint'])
+    # the composition's process, a fraction of one core (no more than the machine has)
+    assert 0.0 < res['composed_cpu_per_joint_500hz'] <= os.cpu_count()
+    assert res['composed_cpu_us_per_tick_500hz'] > 0
 
 
 @pytest.mark.process

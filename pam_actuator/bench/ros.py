@@ -47,7 +47,7 @@ from typing import Callable, Sequence
 from .. import topics
 
 __all__ = ['prepare_environment', 'Observer', 'analyse', 'interleaved', 'suite_alone',
-           'pacing_ab', 'max_joints', 'SUITE_NODES', 'rate_suffix', 'CpuHog']
+           'pacing_ab', 'composed_cpu', 'max_joints', 'SUITE_NODES', 'rate_suffix', 'CpuHog']
 
 #: The suite's processes, by the names used in ``cpu_percent_per_node``.
 SUITE_NODES = ('hardware_interface', 'force_controller_a', 'force_controller_b', 'allocator')
@@ -616,7 +616,10 @@ def max_joints(duration_s: float, rate_hz: float = 500.0, limit: int = 4,
                  {ns: rate_hz for ns in names}, duration_s, _log_dir())
         misses = [r[ns]['deadline_miss_fraction'] if ns in r else 1.0 for ns in names]
         worst = max(misses)
+        # CPU fraction of one core per joint (its processes together)
+        cpu = [sum(r[ns]['cpu_percent'].values()) / 100.0 if ns in r else None for ns in names]
         trials.append({'joints': k, 'worst_deadline_miss_fraction': worst,
+                       'deadline_miss_fractions': misses, 'cpu_per_joint': cpu,
                        'errors': r['errors']})
         if worst > miss_limit or r['errors']:
             break

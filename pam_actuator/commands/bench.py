@@ -12,7 +12,7 @@ Phases, in this order (each can be skipped):
               inner topics in the process and through DDS
 ``pacing``    one suite at 500 Hz with ``loop_pacing`` timer and deadline in turn, twice
 ``joints``    1, 2, ... suites in separate namespaces at 500 Hz until one misses > 1 %
-              (then the same with compositions)
+              (then the same with compositions, after the CPU one composition alone costs)
 ``ioboard``   board sample to command frame through driver:=ioboard over a pty at 500 Hz
               (the emulated board), beside the twin driver's loop latency at 500 Hz
 ``identify``  the fit of eq. (1) to 60 s of 1 kHz data of one muscle (one BLAS thread)
@@ -66,6 +66,8 @@ TARGETS = (
     ('pacing_late_fraction_500hz', '-', None),
     ('pacing_held_fraction_500hz', '-', None),
     ('pacing_tick_rate_hz_500hz', '-', None),
+    ('composed_cpu_per_joint_500hz', '-', None),
+    ('composed_cpu_us_per_tick_500hz', '-', None),
     ('max_joints_500hz', '>= 2', lambda v: v >= 2),
     ('composed_max_joints_500hz', '>= 3', lambda v: v >= 3),
     ('identify_fit_s', '<= 10', lambda v: v <= 10.0),
@@ -174,6 +176,11 @@ def _ros_phases(out: dict, ros, phases: list[str], d: dict, priority: int) -> No
                f'{d["pacing_s"]:g} s each')
         _merge(out, 'pacing', ros.pacing_ab(d['pacing_s']))
     if 'joints' in phases:
+        _phase('joints', f'one composition alone at 500 Hz, {d["joints_s"]:g} s: its CPU')
+        cpu = ros.composed_cpu(d['joints_s'])
+        _errors(out, 'joints', [f'composed CPU: {e}' for e in cpu.pop('errors')])
+        out['composed_cpu_per_joint_500hz'] = cpu['cpu_per_joint']
+        out['composed_cpu_us_per_tick_500hz'] = cpu['cpu_us_per_tick']
         for composed in (False, True):
             _phase('joints', f'{"compositions" if composed else "suites"} at 500 Hz, '
                    f'{d["joints_s"]:g} s each, up to {d["joints_limit"]}')
