@@ -15,10 +15,12 @@ subscribes the pressure commands, ``joint_states``, ``hardware_state`` and ``dia
 the machine's other load than deadline misses, but the windows alternate all the same.
 
     .venv/bin/python bench/composed_cpu.py [--rate-hz 500] [--seconds 10] [--rounds 3]
-        [--against DIR] [--with KEY=VALUE] [--json FILE]
+        [--against DIR] [--with KEY=VALUE] [--joints N] [--json FILE]
 
 ``--with KEY=VALUE`` (repeatable) runs this tree once more with a parameter of its hardware
 interface set (``loop_pacing=deadline``, ``executor=single``), in turn with the rest.
+``--joints N`` runs N compositions at once in each window (the figures are the means over
+them, and the worst one's miss fraction beside).
 
 Runs in a ROS domain of its own on this host only (as the bench does).
 """
@@ -50,14 +52,14 @@ def _tree_of(pythonpath: str | None) -> str:
 
 
 def one_window(rate_hz: float, seconds: float, pythonpath: str | None,
-               hardware: dict | None = None) -> dict:
+               hardware: dict | None = None, joints: int = 1) -> dict:
     """One composition alone: CPU fraction of one core, deadline misses, tick rate."""
     saved = os.environ.get('PYTHONPATH')
     try:
         os.environ.pop('PYTHONPATH', None)
         if pythonpath:
             os.environ['PYTHONPATH'] = pythonpath
-        figures = ros.composed_cpu(seconds, rate_hz, hardware)
+        figures = ros.composed_cpu(seconds, rate_hz, hardware, joints)
     finally:
         os.environ.pop('PYTHONPATH', None)
         if saved is not None:
@@ -83,6 +85,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--with', dest='variants', action='append', default=[],
                    metavar='KEY=VALUE', help="this tree once more with a hardware interface "
                    "parameter (e.g. loop_pacing=deadline), run in turn with the others")
+    p.add_argument('--joints', type=int, default=1,
+                   help='compositions at once in each window (namespaces of their own); the '
+                   'figures are the means over them, and the worst one\'s miss fraction')
     p.add_argument('--json', metavar='FILE', type=lambda f: Path(f).resolve(),
                    help='write every window')
     args = p.parse_args(argv)
@@ -106,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     windows: dict[str, list[dict]] = {name: [] for name in runs}
     for r in range(args.rounds):
         for name, (path, hardware) in runs.items():
-            w = one_window(args.rate_hz, args.seconds, path, hardware)
+            w = one_window(args.rate_hz, args.seconds, path, hardware, args.joints)
             windows[name].append(w)
             print(f'round {r + 1} {name}: ' + ', '.join(
                 f'{k} {v:.4g}' if isinstance(v, float) else f'{k} {v}'
@@ -115,15 +120,18 @@ def main(argv: list[str] | None = None) -> int:
         load1 = ' '.join(f.read().split()[:3])
     print(f'load average (1, 5, 15 min) {load0} at the start, {load1} at the end')
     print(f'medians of {args.rounds} windows of {args.seconds:g} s at {args.rate_hz:g} Hz, '
-          'in turn')
+          f'in turn; {args.joints} composition(s) at once')
     keys = ('cpu_per_joint', 'cpu_us_per_tick', 'deadline_miss_fraction', 'tick_rate_hz')
+    if args.joints > 1:
+        keys += ('worst_deadline_miss_fraction',)
     width = max(len(n) for n in runs)
     print(f'  {"run":<{width}} ' + ' '.join(f'{k:>22}' for k in keys))
     for name, ws in windows.items():
         cells = []
         for k in keys:
             vals = [w[k] for w in ws if w.get(k) is not None]
-            cells.append(f'{statistics.median(vals):22.4g}' if vals else f'{"-":>22}')
+            n = max(22, len(k))
+            cells.append(f'{statistics.median(vals):{n}.4g}' if vals else f'{"-":>{n}}')
         print(f'  {name:<{width}} ' + ' '.join(cells))
     # each round's runs are neighbours in time: their ratio drifts less than the medians
     first = next(iter(runs))

@@ -578,25 +578,30 @@ def suite_alone(duration_s: float, rate_hz: float = 1000.0, priority: int = 0,
 
 
 def composed_cpu(duration_s: float, rate_hz: float = 500.0,
-                 hardware: dict | None = None) -> dict:
-    """One composition alone at ``rate_hz``: the CPU fraction of one core its process takes
-    (utime + stime over the window / the window), its CPU time per tick it made (us; a loaded
-    machine that makes it skip ticks lowers the fraction, not this), its deadline-miss
-    fraction and tick rate; ``errors``.  ``hardware``: more parameters of its hardware
-    interface."""
-    ns = '/bench_cpu'
-    r = _run({ns: _joint_children(ns, rate_hz, composed=True, hardware=hardware)},
-             {ns: rate_hz}, duration_s, _log_dir())
+                 hardware: dict | None = None, joints: int = 1) -> dict:
+    """One composition alone at ``rate_hz`` (or ``joints`` of them at once, in namespaces of
+    their own): the CPU fraction of one core its process takes (utime + stime over the window
+    / the window), its CPU time per tick it made (us; a loaded machine that makes it skip ticks
+    lowers the fraction, not this), its deadline-miss fraction and tick rate, each the mean
+    over the joints, and the worst joint's miss fraction; ``errors``.  ``hardware``: more
+    parameters of the hardware interfaces."""
+    names = ['/bench_cpu'] if joints == 1 else [f'/bench_cpu{i}' for i in range(1, joints + 1)]
+    r = _run({ns: _joint_children(ns, rate_hz, composed=True, hardware=hardware)
+              for ns in names}, {ns: rate_hz for ns in names}, duration_s, _log_dir())
     out: dict = {'errors': r['errors'], 'cpu_per_joint': None, 'cpu_us_per_tick': None,
-                 'deadline_miss_fraction': None, 'tick_rate_hz': None}
-    if ns in r and 'composed' in r[ns]['cpu_percent']:
-        s = r[ns]
-        cpu = s['cpu_percent']['composed'] / 100.0
-        out.update({'cpu_per_joint': cpu,
-                    'cpu_us_per_tick': (cpu / s['tick_rate_hz'] * 1e6 if s['tick_rate_hz']
-                                        else None),
-                    'deadline_miss_fraction': s['deadline_miss_fraction'],
-                    'tick_rate_hz': s['tick_rate_hz']})
+                 'deadline_miss_fraction': None, 'tick_rate_hz': None,
+                 'worst_deadline_miss_fraction': None}
+    each = [r[ns] for ns in names if ns in r and 'composed' in r[ns]['cpu_percent']]
+    if len(each) == len(names):
+        cpu = [s['cpu_percent']['composed'] / 100.0 for s in each]
+        per_tick = [c / s['tick_rate_hz'] * 1e6 for c, s in zip(cpu, each)
+                    if s['tick_rate_hz']]
+        misses = [s['deadline_miss_fraction'] for s in each]
+        out.update({'cpu_per_joint': statistics.fmean(cpu),
+                    'cpu_us_per_tick': statistics.fmean(per_tick) if per_tick else None,
+                    'deadline_miss_fraction': statistics.fmean(misses),
+                    'tick_rate_hz': statistics.fmean(s['tick_rate_hz'] for s in each),
+                    'worst_deadline_miss_fraction': max(misses)})
     return out
 
 
