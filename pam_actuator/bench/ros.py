@@ -47,7 +47,7 @@ from typing import Callable, Sequence
 from .. import topics
 
 __all__ = ['prepare_environment', 'Observer', 'analyse', 'interleaved', 'suite_alone',
-           'pacing_ab', 'max_joints', 'SUITE_NODES', 'rate_suffix', 'CpuHog']
+           'pacing_ab', 'composed_cpu', 'max_joints', 'SUITE_NODES', 'rate_suffix', 'CpuHog']
 
 #: The suite's processes, by the names used in ``cpu_percent_per_node``.
 SUITE_NODES = ('hardware_interface', 'force_controller_a', 'force_controller_b', 'allocator')
@@ -533,8 +533,8 @@ def pacing_ab(duration_s: float, rate_hz: float = 500.0, rounds: int = 2) -> dic
 
 
 def _joint_children(namespace: str, rate_hz: float, priority: int = 0,
-                    composed: bool = False,
-                    inner_over_dds: bool = False) -> list[tuple[str, list[str]]]:
+                    composed: bool = False, inner_over_dds: bool = False,
+                    hardware: dict | None = None) -> list[tuple[str, list[str]]]:
     if composed:
         from ..nodes.composition import DDS_ONLY_FLAG
         from ..tools.suite import composed_args
@@ -542,9 +542,9 @@ def _joint_children(namespace: str, rate_hz: float, priority: int = 0,
         argv = ([sys.executable, '-m', 'pam_actuator.nodes.composition']
                 + ([DDS_ONLY_FLAG] if inner_over_dds else [])) + composed_args(
             namespace, _params_files(rate_hz, priority),
-            {'hardware_interface': {'auto_enable': True}})
+            {'hardware_interface': {'auto_enable': True, **(hardware or {})}})
         return [('composed', argv)]
-    return _suite_children(namespace, rate_hz, priority)
+    return _suite_children(namespace, rate_hz, priority, hardware=hardware)
 
 
 def suite_alone(duration_s: float, rate_hz: float = 1000.0, priority: int = 0,
@@ -584,6 +584,34 @@ def suite_alone(duration_s: float, rate_hz: float = 1000.0, priority: int = 0,
     return out
 
 
+def composed_cpu(duration_s: float, rate_hz: float = 500.0,
+                 hardware: dict | None = None, joints: int = 1) -> dict:
+    """One composition alone at ``rate_hz`` (or ``joints`` of them at once, in namespaces of
+    their own): the CPU fraction of one core its process takes (utime + stime over the window
+    / the window), its CPU time per tick it made (us; a loaded machine that makes it skip ticks
+    lowers the fraction, not this), its deadline-miss fraction and tick rate, each the mean
+    over the joints, and the worst joint's miss fraction; ``errors``.  ``hardware``: more
+    parameters of the hardware interfaces."""
+    names = ['/bench_cpu'] if joints == 1 else [f'/bench_cpu{i}' for i in range(1, joints + 1)]
+    r = _run({ns: _joint_children(ns, rate_hz, composed=True, hardware=hardware)
+              for ns in names}, {ns: rate_hz for ns in names}, duration_s, _log_dir())
+    out: dict = {'errors': r['errors'], 'cpu_per_joint': None, 'cpu_us_per_tick': None,
+                 'deadline_miss_fraction': None, 'tick_rate_hz': None,
+                 'worst_deadline_miss_fraction': None}
+    each = [r[ns] for ns in names if ns in r and 'composed' in r[ns]['cpu_percent']]
+    if len(each) == len(names):
+        cpu = [s['cpu_percent']['composed'] / 100.0 for s in each]
+        per_tick = [c / s['tick_rate_hz'] * 1e6 for c, s in zip(cpu, each)
+                    if s['tick_rate_hz']]
+        misses = [s['deadline_miss_fraction'] for s in each]
+        out.update({'cpu_per_joint': statistics.fmean(cpu),
+                    'cpu_us_per_tick': statistics.fmean(per_tick) if per_tick else None,
+                    'deadline_miss_fraction': statistics.fmean(misses),
+                    'tick_rate_hz': statistics.fmean(s['tick_rate_hz'] for s in each),
+                    'worst_deadline_miss_fraction': max(misses)})
+    return out
+
+
 def max_joints(duration_s: float, rate_hz: float = 500.0, limit: int = 4,
                miss_limit: float = 0.01, composed: bool = False) -> dict:
     """Suites in separate namespaces at once, 1, 2, ... until one misses more than 1 %
@@ -600,7 +628,10 @@ def max_joints(duration_s: float, rate_hz: float = 500.0, limit: int = 4,
                  {ns: rate_hz for ns in names}, duration_s, _log_dir())
         misses = [r[ns]['deadline_miss_fraction'] if ns in r else 1.0 for ns in names]
         worst = max(misses)
+        # CPU fraction of one core per joint (its processes together)
+        cpu = [sum(r[ns]['cpu_percent'].values()) / 100.0 if ns in r else None for ns in names]
         trials.append({'joints': k, 'worst_deadline_miss_fraction': worst,
+                       'deadline_miss_fractions': misses, 'cpu_per_joint': cpu,
                        'errors': r['errors']})
         if worst > miss_limit or r['errors']:
             break
