@@ -20,6 +20,7 @@
     monitor_torque_margin_nm: 15.0
     monitor_pressure_margin_pa: 50000.0
     monitor_periods: 5
+    setpoint_watchdog_s: 0.0
     sample_timeout_periods: 10
     stamp_tolerance_s: 1.0
     setpoint_rate_max_hz: 2000.0

@@ -57,12 +57,16 @@ class Loop:
         self.k = 0
         self.writes: list[tuple[float, float]] = []
 
-    def period(self, command=COMMAND, answer: bool = True, sample: Measurement | None = None):
-        """One control period; returns what the tick wrote."""
+    def period(self, command=COMMAND, answer: bool = True, sample: Measurement | None = None,
+               setpoint: bool = True):
+        """One control period; returns what the tick wrote.  ``setpoint``: a setpoint arrives
+        with the sample (the setpoint watchdog's liveness)."""
         written = self.sup.tick()
         self.writes.append(written)
         self.k += 1
         stamp = self.sup.on_sample(sample or reading(self.k), self.k * PERIOD_NS)
+        if setpoint:
+            self.sup.on_setpoint(stamp)
         if answer:
             self.answer(stamp, command)
         return written
@@ -578,3 +582,110 @@ def test_the_monitor_is_off_with_zero_periods():
     for _ in range(20):
         loop.period(sample=reading(loop.k + 1, pressures=(2 * P_MAX, 2 * P_MAX)))
     assert loop.sup.state == ENABLED
+
+
+# -- the setpoint watchdog (remote use) -----------------------------------------------------
+WATCHDOG_S = 0.1
+#: Periods (1 ms each) of a setpoint gap that are still alive: 0 .. WATCHDOG_S
+ALIVE_PERIODS = int(round(WATCHDOG_S * RATE_HZ))
+
+
+def test_the_setpoint_watchdog_is_off_by_default_and_no_setpoint_ever_is_no_fault():
+    assert SupervisorConfig.from_values({}).setpoint_watchdog_s == 0.0
+    loop = Loop().enabled()
+    loop.run(2000, setpoint=False)
+    assert loop.sup.state == ENABLED
+    assert loop.sup.status().counts['setpoint_watchdog'] == 0
+
+
+def test_setpoints_that_keep_coming_keep_the_joint_enabled():
+    loop = Loop(setpoint_watchdog_s=WATCHDOG_S).enabled()
+    loop.run(1000)
+    assert loop.sup.state == ENABLED
+    assert loop.sup.status().setpoint_age_s == 0.0
+
+
+def test_no_setpoint_for_setpoint_watchdog_s_latches_a_fault_that_names_it_and_vents():
+    loop = Loop(setpoint_watchdog_s=WATCHDOG_S).enabled(n=2)
+    loop.run(5)
+    loop.run(ALIVE_PERIODS, setpoint=False)              # gaps 1 .. WATCHDOG_S: alive
+    assert loop.sup.state == ENABLED
+    p = loop.run(300, setpoint=False)
+    assert loop.sup.state == FAULT
+    assert loop.sup.fault_reason.startswith('no setpoint for 0.101 s: the commander or its '
+                                            'link is gone')
+    assert loop.sup.status().counts['setpoint_watchdog'] == 1
+    assert loop.transitions[-1][:2] == (ENABLED, FAULT)
+    # the first tick still sees a gap of WATCHDOG_S (its newest sample); the next one faults
+    np.testing.assert_array_equal(p[0], COMMAND)
+    assert_vent_ramp(p[1:], COMMAND)
+
+
+def test_the_watchdog_safe_state_comes_within_setpoint_watchdog_s_and_one_period():
+    loop = Loop(setpoint_watchdog_s=WATCHDOG_S).enabled()
+    loop.run(3)
+    last = loop.sup.sample.stamp_ns
+    while loop.sup.state == ENABLED:
+        loop.period(setpoint=False)
+    # the fault's tick writes for the newest sample; its stamp is that tick's time
+    reaction_s = (loop.sup.sample.stamp_ns - PERIOD_NS - last) * 1e-9
+    assert WATCHDOG_S < reaction_s <= WATCHDOG_S + 1.0 / RATE_HZ + 1e-12
+
+
+def test_either_setpoint_topic_and_any_arrival_time_keep_it_alive_only_the_newest_counts():
+    loop = Loop(setpoint_watchdog_s=WATCHDOG_S).enabled()
+    for _ in range(3 * ALIVE_PERIODS):
+        loop.period(setpoint=False)
+        stamp = loop.sup.sample.stamp_ns
+        loop.sup.on_setpoint(stamp)
+        loop.sup.on_setpoint(stamp - 10 * PERIOD_NS)     # an older arrival changes nothing
+    assert loop.sup.state == ENABLED
+    assert loop.sup.status().setpoint_age_s == 0.0
+
+
+def test_enable_starts_the_setpoint_clock_afresh():
+    loop = Loop(setpoint_watchdog_s=WATCHDOG_S)
+    loop.sup.arm()
+    loop.run(2)
+    loop.run(5 * ALIVE_PERIODS, setpoint=False)          # disabled: no watchdog, no fault
+    assert loop.sup.state == DISABLED
+    assert loop.sup.status().setpoint_age_s > WATCHDOG_S
+    assert loop.sup.enable()[0]
+    loop.run(ALIVE_PERIODS, setpoint=False)              # the old arrival does not count
+    assert loop.sup.state == ENABLED
+    loop.run(2, setpoint=False)
+    assert loop.sup.state == FAULT and 'no setpoint' in loop.sup.fault_reason
+
+
+def test_setpoints_that_return_move_nothing_until_reset_and_enable():
+    loop = Loop(setpoint_watchdog_s=WATCHDOG_S).enabled()
+    loop.run(ALIVE_PERIODS + 2, setpoint=False)
+    assert loop.sup.state == FAULT
+    loop.run(300)                            # the link is back
+    assert loop.sup.state == FAULT and loop.writes[-1] == (0.0, 0.0)
+    ok, why = loop.sup.enable()
+    assert not ok and 'no setpoint' in why
+    assert loop.sup.reset() == (True, 'fault cleared; disabled')
+    loop.run(300)
+    assert loop.sup.state == DISABLED and loop.writes[-1] == (0.0, 0.0)
+    assert loop.sup.enable()[0]
+    loop.run(int(ENABLE_RAMP_S * RATE_HZ) + 2)
+    assert loop.sup.state == ENABLED and loop.writes[-1] == COMMAND
+    assert loop.sup.status().counts['setpoint_watchdog'] == 1
+
+
+def test_a_new_setpoint_watchdog_s_at_runtime_starts_its_clock_afresh():
+    loop = Loop().enabled()
+    loop.run(500, setpoint=False)                        # off: no setpoint for 0.5 s
+    loop.sup.config = config(setpoint_watchdog_s=WATCHDOG_S)
+    loop.run(ALIVE_PERIODS, setpoint=False)
+    assert loop.sup.state == ENABLED
+    loop.run(2, setpoint=False)
+    assert loop.sup.state == FAULT and loop.sup.status().counts['setpoint_watchdog'] == 1
+
+
+def test_setpoint_watchdog_s_out_of_range_is_refused_by_name():
+    with pytest.raises(ParameterError, match='setpoint_watchdog_s'):
+        config(setpoint_watchdog_s=-1.0)
+    with pytest.raises(ParameterError, match='setpoint_watchdog_s'):
+        config(setpoint_watchdog_s=math.nan)

@@ -440,6 +440,11 @@ def _supervisor_spec() -> dict[str, ParamSpec]:
                   0.0, 1.0e7),
         ParamSpec('monitor_periods', 5, '', 'hardware_interface: samples in a row beyond a '
                   'monitor limit before the fault (0: the monitor is off)', 0, 10000),
+        ParamSpec('setpoint_watchdog_s', 0.0, 's', 'hardware_interface, remote use: while '
+                  'enabled, no message on torque_reference or stiffness_reference for this long '
+                  'latches a fault (the commander or its link is gone); enable starts the clock '
+                  'afresh; any publisher keeps it alive (liveness, not authority); 0: off',
+                  0.0, 3600.0),
     ]
     return {p.name: p for p in s}
 

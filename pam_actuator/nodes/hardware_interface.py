@@ -49,7 +49,10 @@ non-finite reading or command, a sensor fault or a driver error; ``fault`` latch
 ``reset`` or ``enable false``, in every lifecycle state.  The supervisor decides every valve
 command (the safe state outside ``enabled``, the single choke point: finite, within
 ``[0, limits.pressure_max_pa]``) and the shutdown ramp; this node is its shell: clock and
-timers, driver I/O, messages, services, parameters and lifecycle.  SIGINT/SIGTERM end with the
+timers, driver I/O, messages, services, parameters and lifecycle.  With
+``setpoint_watchdog_s`` > 0 (remote use) it also listens to ``torque_reference`` and
+``stiffness_reference``, only to tell the supervisor when a message arrived: enabled, none for
+that long is a fault.  SIGINT/SIGTERM end with the
 safe command written last, exit code 0.
 """
 
@@ -72,8 +75,8 @@ from ..supervisor.supervisor import (DISABLED, ENABLED, FAULT, MUSCLES, Supervis
                                      SupervisorConfig, Verdict)
 from .. import topics
 from .common import (Throttle, end_process, guard_services, qos_command, qos_diagnostics,
-                     qos_latched, qos_sample, report_callback_fault, run_node, stamp_ns,
-                     status, to_time_msg)
+                     qos_latched, qos_sample, qos_setpoint_input, report_callback_fault,
+                     run_node, stamp_ns, status, to_time_msg)
 from ..drivers.base import LinkFault, load_driver
 from .authority import SoleSource
 from .local import LocalTopics
@@ -89,7 +92,8 @@ PARAMETERS = ([n for n in SPEC if n.startswith(_PREFIXES)]
                  'lockstep', 'lockstep_patience_s', 'auto_enable', 'autostart', 'safe_state',
                  'safe_ramp_s', 'safe_cocontract_pa', 'enable_ramp_s', 'command_timeout_s',
                  'monitor_torque_margin_nm', 'monitor_pressure_margin_pa', 'monitor_periods',
-                 'diagnostics_rate_hz', 'executor', 'realtime_priority', 'loop_pacing'])
+                 'diagnostics_rate_hz', 'executor', 'realtime_priority', 'loop_pacing',
+                 'setpoint_watchdog_s'])
 # the sensor-fault detector (faults.*, with the controllers' model.* and valve epsilon) is
 # built once
 _READ_ONLY = ([n for n in SPEC if n.startswith(('twin.', 'faults.'))]
@@ -105,7 +109,9 @@ def _limits_text(p) -> str:
             f'[{p["limits.stiffness_min_nm_per_rad"]:g}, '
             f'{p["limits.stiffness_max_nm_per_rad"]:g}] N m/rad, force >= '
             f'{p["limits.force_min_n"]:g} N, command timeout {p["command_timeout_s"] * 1e3:g} '
-            f'ms, safe state {p["safe_state"]}')
+            f'ms, safe state {p["safe_state"]}' + (
+                f', setpoint watchdog {p["setpoint_watchdog_s"]:g} s'
+                if p['setpoint_watchdog_s'] > 0.0 else ''))
 
 
 def _lateness_values(lateness) -> dict[str, Any]:
@@ -280,6 +286,9 @@ class HardwareInterface(LocalTopics, LifecycleNode):
         #: per muscle, the last foreign-source verdict ('' : the paired source only)
         self._foreign = ['', '']
         self._throttle = Throttle(1.0)
+        #: setpoint_watchdog_s > 0: the setpoint topics, listened to for their arrivals only
+        self._setpoint_subs: list = []
+        self._watch_setpoints()
         self.dt_s = 1.0 / self.params['controller.rate_hz']
         self._paced = False
         self._reset_loop()
@@ -445,6 +454,7 @@ class HardwareInterface(LocalTopics, LifecycleNode):
     def _apply(self, changed: dict[str, Any]) -> None:
         """Runtime changes: the safe-state mode and the limits take effect at the next tick."""
         self.supervisor.config = SupervisorConfig.from_values(self.params.values)
+        self._watch_setpoints()
         self.get_logger().info(f'parameters set: {changed}; limits: {_limits_text(self.params)}')
 
     def _publish_state(self) -> None:
@@ -499,6 +509,37 @@ class HardwareInterface(LocalTopics, LifecycleNode):
     def _callback_fault(self, where: str, e: Exception) -> None:
         if report_callback_fault(self, where, e, self._throttle):
             self._callback_faults += 1
+
+    # -- the setpoint watchdog's arrivals -------------------------------------------------
+    def _watch_setpoints(self) -> None:
+        """Listen to the setpoint topics while ``setpoint_watchdog_s`` > 0 (raw: the content
+        is the allocator's business; only the arrival counts)."""
+        from std_msgs.msg import Float64
+
+        on = self.params['setpoint_watchdog_s'] > 0.0
+        if on and not self._setpoint_subs:
+            self._setpoint_subs = [
+                self.create_subscription(Float64, t, self._on_setpoint, qos_setpoint_input(),
+                                         raw=True)
+                for t in (topics.TORQUE_REFERENCE, topics.STIFFNESS_REFERENCE)]
+        elif not on and self._setpoint_subs:
+            for sub in self._setpoint_subs:
+                self.destroy_subscription(sub)
+            self._setpoint_subs = []
+
+    def _on_setpoint(self, _raw: bytes) -> None:
+        """A message on torque_reference or stiffness_reference: its arrival, in the samples'
+        time base (lockstep: the newest sample's stamp; real time: the node clock)."""
+        try:
+            sup = self.supervisor
+            if self.lockstep:
+                sample = sup.sample
+                if sample is not None:
+                    sup.on_setpoint(sample.stamp_ns)
+            else:
+                sup.on_setpoint(self.get_clock().now().nanoseconds)
+        except Exception as e:
+            self._callback_fault('setpoint arrival', e)
 
     # -- commands and the loop ------------------------------------------------------------
     def _on_command(self, msg, i: int) -> None:
@@ -688,6 +729,9 @@ class HardwareInterface(LocalTopics, LifecycleNode):
                       'rate_hz': p['controller.rate_hz'], 'safe_state': p['safe_state'],
                       **ages,
                       'command_timeout_ms': p['command_timeout_s'] * 1e3,
+                      'setpoint_watchdog_s': p['setpoint_watchdog_s'],
+                      'setpoint_age_s': ('none' if st.setpoint_age_s is None
+                                         else st.setpoint_age_s),
                       **_lateness_values(st.lateness),
                       'ticks': st.ticks, **self._pacing_values(),
                       'max_tick_compute_ms': self._compute_s * 1e3,

@@ -54,6 +54,14 @@ from the measured forces beyond ``limits.torque_max_nm`` + ``monitor_torque_marg
 measured pressure beyond ``limits.pressure_max_pa`` + ``monitor_pressure_margin_pa``, for
 ``monitor_periods`` samples in a row latches a fault, in every state.
 
+The setpoint watchdog, for a commander on another host (``setpoint_watchdog_s`` > 0): while
+enabled, no setpoint message (torque or stiffness) for longer than that latches a fault, counted
+as ``setpoint_watchdog``, so that a commander that dies or a link that drops puts the joint in
+its safe state within ``setpoint_watchdog_s`` plus one period.  The shell tells
+:meth:`Supervisor.on_setpoint` when each message arrived, in the samples' time base; any
+publisher keeps it alive (liveness, not authority).  ``enable`` starts the clock afresh, and a
+returning link moves nothing: the fault stays latched until ``reset`` and a new ``enable``.
+
 ``test/test_supervisor.py`` states every
 rule as a test.  Times (ages, ramps) run on the samples' stamps: the twin's time in lockstep,
 the node clock in real time.
@@ -80,9 +88,9 @@ MUSCLES = ('a', 'b')
 #: What :attr:`SupervisorStatus.counts` counts: refused commands per muscle, non-finite
 #: sensor samples, emergency stops, driver errors, per muscle each appearance of another
 #: publisher than the paired one on its topic and each command refused while it was there,
-#: monitor trips.
+#: monitor trips, setpoint watchdog trips.
 COUNTERS = ('command_a', 'command_b', 'sensor', 'emergency_stop', 'driver', 'foreign_a',
-            'foreign_b', 'monitor')
+            'foreign_b', 'monitor', 'setpoint_watchdog')
 #: Samples whose stamps are remembered: a command answering an older one is refused.
 _STAMPS_KEPT = 4096
 
@@ -93,7 +101,7 @@ _KEYS = {'pressure_max_pa': 'limits.pressure_max_pa', 'safe_state': 'safe_state'
          'torque_max_nm': 'limits.torque_max_nm',
          'monitor_torque_margin_nm': 'monitor_torque_margin_nm',
          'monitor_pressure_margin_pa': 'monitor_pressure_margin_pa',
-         'monitor_periods': 'monitor_periods'}
+         'monitor_periods': 'monitor_periods', 'setpoint_watchdog_s': 'setpoint_watchdog_s'}
 
 
 def _spec(key: str):
@@ -129,6 +137,8 @@ class SupervisorConfig:
         Pa above ``pressure_max_pa`` before the monitor counts a sample.
     monitor_periods : int >= 0
         Samples in a row beyond a monitor limit that latch the fault (0: monitor off).
+    setpoint_watchdog_s : float >= 0
+        Enabled, no setpoint arrival for longer than this is a fault, s (0: off).
     """
 
     pressure_max_pa: float
@@ -142,6 +152,7 @@ class SupervisorConfig:
     monitor_torque_margin_nm: float
     monitor_pressure_margin_pa: float
     monitor_periods: int
+    setpoint_watchdog_s: float
 
     def __post_init__(self) -> None:
         for field, key in _KEYS.items():
@@ -269,7 +280,9 @@ class SupervisorStatus:
     the one that command answers.  ``counts``: see
     :data:`COUNTERS`.  ``written_pa``: the last command returned by a tick or a fault, Pa.
     ``sensor_faults``: the detector's latched codes (``check:channel``).  ``lateness``: how the
-    commands of the enabled periods came (:class:`Lateness`).
+    commands of the enabled periods came (:class:`Lateness`).  ``setpoint_age_s``: s between
+    the newest setpoint arrival (:meth:`Supervisor.on_setpoint`) and the newest sample (None:
+    none yet).
     """
 
     state: str
@@ -285,6 +298,7 @@ class SupervisorStatus:
     written_pa: tuple[float, float]
     sensor_faults: tuple[str, ...]
     lateness: Lateness
+    setpoint_age_s: float | None
 
 
 def _clamp(p: tuple[float, float], pmax: float) -> tuple[float, float]:
@@ -375,7 +389,10 @@ class Supervisor:
         self._safe_entry_ns = 0
         self._safe_from = (0.0, 0.0)
         self._enable_ns = 0
+        self._watch_from_ns = 0
         self._enable_from = (0.0, 0.0)
+        #: the newest setpoint arrival (ns, the samples' time base); None: none yet
+        self._setpoint_ns: int | None = None
 
     # -- read-only state ------------------------------------------------------------------
     @property
@@ -387,6 +404,8 @@ class Supervisor:
     @config.setter
     def config(self, config: SupervisorConfig) -> None:
         old, self._config = self._config, config
+        if config.setpoint_watchdog_s != old.setpoint_watchdog_s:
+            self._watch_from_ns = self._stamp_ns or 0       # a new watchdog starts afresh
         if config.safe_state != old.safe_state and self._state != ENABLED:
             self._enter_safe(self._state, self._reason)
 
@@ -423,10 +442,12 @@ class Supervisor:
         ms = tuple(None if c is None or self._stamp_ns is None
                    else (self._stamp_ns - c.stamp_ns) * 1e-6 for c in self._cmd)
         codes = () if self._detector is None else tuple(sorted(self._detector.codes))
+        setpoint_age = (None if self._setpoint_ns is None or self._stamp_ns is None
+                        else (self._stamp_ns - self._setpoint_ns) * 1e-9)
         return SupervisorStatus(self._state, self._reason, self._armed, self._safe_mode,
                                 self._ticks, self._index, tuple(self._cmd), ages, ms,
                                 dict(self._counts), self._written, codes,
-                                self._lateness.frozen())
+                                self._lateness.frozen(), setpoint_age)
 
     # -- operator and lifecycle -----------------------------------------------------------
     def arm(self, auto_enable: bool = False) -> None:
@@ -468,6 +489,7 @@ class Supervisor:
         if self._detector is not None:
             self._detector.reset()
         self._enable_ns = self._stamp_ns or 0
+        self._watch_from_ns = self._enable_ns          # the setpoint watchdog starts afresh
         m = self._measurement
         self._enable_from = (_clamp((m.pressure_a_pa, m.pressure_b_pa),
                                     self._config.pressure_max_pa)
@@ -560,6 +582,12 @@ class Supervisor:
         if foreign and self._state == ENABLED:
             self._enter_safe(FAULT, f'foreign command source for muscle {muscle}: {foreign}')
 
+    def on_setpoint(self, arrival_ns: int) -> None:
+        """A setpoint message (torque or stiffness, valid or not, from any publisher) arrived
+        at ``arrival_ns``, in the samples' time base (ns): the setpoint watchdog's liveness."""
+        if self._setpoint_ns is None or arrival_ns > self._setpoint_ns:
+            self._setpoint_ns = arrival_ns
+
     def tick(self) -> tuple[float, float]:
         """The valve command of this control period, (P_a, P_b) Pa: finite and within
         [0, pressure_max_pa] whatever came in.  Enabled: the newest commands (blended in after
@@ -579,6 +607,8 @@ class Supervisor:
                 self._enter_safe(FAULT, _timeout_text(
                     [m for m, x in zip(MUSCLES, missing) if x], self._cmd, self._index,
                     self._stamp_ns, self._config))
+            elif self._config.setpoint_watchdog_s > 0.0:
+                self._watch_setpoints()
         self._new = [False, False]
         if self._state == ENABLED and not self._armed:
             self._enter_safe(DISABLED, 'not active')            # cannot be; never move unarmed
@@ -647,6 +677,20 @@ class Supervisor:
         return out
 
     # -- rules ----------------------------------------------------------------------------
+    def _watch_setpoints(self) -> None:
+        """Enabled: no setpoint since enable, or none for longer than ``setpoint_watchdog_s``
+        (at the newest sample), is the fault."""
+        since = self._watch_from_ns
+        if self._setpoint_ns is not None and self._setpoint_ns > since:
+            since = self._setpoint_ns
+        limit_s = self._config.setpoint_watchdog_s
+        # in ns: a gap of exactly setpoint_watchdog_s is alive, whatever the float rounding
+        gap_ns = (self._stamp_ns or 0) - since
+        if gap_ns > int(round(limit_s * 1e9)):
+            self._counts['setpoint_watchdog'] += 1
+            self._enter_safe(FAULT, f'no setpoint for {gap_ns * 1e-9:.3g} s: the commander or '
+                                    f'its link is gone (setpoint_watchdog_s {limit_s:g} s)')
+
     def _monitor(self, m: Measurement, stamp_ns: int) -> None:
         """The torque and pressure monitor on a finite sample (see the module docs)."""
         c = self._config
