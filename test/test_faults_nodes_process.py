@@ -422,6 +422,61 @@ def test_emergency_stop_within_one_period_latched_until_reset_then_sigterm(suite
     np.testing.assert_array_equal(after_topic[zeros[0]:, 1:3], 0.0)
 
 
+def _diagnostic(status, key: str) -> str:
+    return next(v.value for v in status.values if v.key == key)
+
+
+def test_setpoint_watchdog_latches_when_the_setpoints_stop_and_their_return_moves_nothing(
+        suite_factory):
+    watchdog_s = 0.3
+    suite = suite_factory(safe_ramp_s=0.0, auto_enable=False, setpoint_watchdog_s=watchdog_s)
+    obs = suite.observer
+
+    def feed(twin_s: float) -> None:
+        """Setpoints every 20 ms of wall time for ``twin_s`` of twin time."""
+        end = obs.sample_time_s + twin_s
+        while obs.sample_time_s < end:
+            obs.setpoints()
+            obs.spin(0.02)
+
+    try:
+        suite.wait_enabled()
+        feed(4 * watchdog_s)                     # setpoints keep it alive
+        assert obs.state == 'enabled', obs.last_error()
+        stopped_at = obs.sample_time_s
+        obs.wait(lambda: obs.state == 'fault', 30.0, 'the watchdog fault')
+        obs.wait(lambda: obs.last_error() is not None
+                 and 'no setpoint for' in obs.last_error().message, 5.0, 'ERROR diagnostics')
+        error = obs.last_error()
+        assert 'the commander or its link is gone' in error.message
+        assert _diagnostic(error, 'faults_setpoint_watchdog') == '1'
+        fault_at = obs.sample_time_s
+        print(f'setpoints stopped at twin time {stopped_at:.3f} s, fault seen at '
+              f'{fault_at:.3f} s: {error.message}')
+        # the setpoints return: nothing moves, enable is refused, the fault stays latched
+        feed(0.5)
+        assert obs.state == 'fault'
+        refused = obs.call_enable(True)
+        assert not refused.success and 'no setpoint' in refused.message
+        returned_at = obs.sample_time_s
+        feed(0.2)
+        _reenable(suite)                         # reset and enable: it moves again
+        feed(0.3)
+        assert obs.state == 'enabled', obs.last_error()
+    except BaseException:
+        print(suite.logs())
+        raise
+    finally:
+        suite.stop()
+    w = suite.writes()
+    # the valves were under pressure while fed; vented from the fault until the re-enable
+    assert np.any(w[w[:, 0] < stopped_at, 1:3] > 5e4)
+    latched = w[(w[:, 0] > fault_at) & (w[:, 0] <= returned_at + 0.2)]
+    assert len(latched) > 100
+    np.testing.assert_array_equal(latched[:, 1:3], 0.0)
+    assert np.any(w[w[:, 0] > returned_at + 0.2, 1:3] > 5e4)
+
+
 #: Faults injected one after another into one running suite: (schedule entry, detection code).
 SENSOR_FAULTS = [
     ('nan:force_a', 'nonfinite:force_a'),
