@@ -31,7 +31,9 @@ def test_available_names_a_missing_ip_command(monkeypatch):
 
 def test_a_command_runs_inside_one_side_only():
     pair = NetnsPair()
-    assert pair.command('b', ['true']) == ['ip', 'netns', 'exec', pair.names['b'], 'true']
+    argv = pair.command('b', ['true'])
+    assert argv[1:] == ['netns', 'exec', pair.names['b'], 'true']
+    assert argv[0].endswith('ip')
     with pytest.raises(ValueError, match='must be one of a, b'):
         pair.command('c', ['true'])
 

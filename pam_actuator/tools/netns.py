@@ -164,10 +164,11 @@ class NetnsPair:
     # -- processes ------------------------------------------------------------------------
     def command(self, side: str, cmd: Sequence[str]) -> list[str]:
         """The command line that runs ``cmd`` inside namespace ``side`` (``ip netns exec``
-        execs it: the process started is ``cmd`` itself, and signals reach it)."""
+        execs it: the process started is ``cmd`` itself, and signals reach it); the path of
+        ``ip`` is absolute, for an ``execv``."""
         if side not in self.names:
             raise ValueError(f'side = {side!r}: must be one of a, b')
-        return ['ip', 'netns', 'exec', self.names[side], *cmd]
+        return [shutil.which('ip') or 'ip', 'netns', 'exec', self.names[side], *cmd]
 
     def run(self, side: str, cmd: Sequence[str], **popen: Any) -> subprocess.Popen:
         """Start ``cmd`` inside namespace ``side``; ``popen``: as for subprocess.Popen."""
