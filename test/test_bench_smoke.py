@@ -188,3 +188,21 @@ def test_ioboard_phase_measures_board_sample_to_command(tmp_path):
     assert 0.0 < p50 <= p99
     for key in ('ioboard_twin_loop_latency_p50_us', 'ioboard_twin_loop_latency_p99_us'):
         assert res[key] is None or res[key] > 0.0, key
+
+
+@pytest.mark.process
+def test_crosshost_phase_measures_the_setpoint_latency_across_a_veth_or_says_why_not(tmp_path):
+    pytest.importorskip('rclpy')
+    from pam_actuator.tools.netns import available
+
+    res = _bench(tmp_path, '--only', 'crosshost')
+    reason = available()
+    if reason is not None:
+        assert reason in res['errors']['crosshost']
+        return
+    assert res['errors'] == {}, res['errors']
+    p50, p99 = (res['crosshost_setpoint_latency_p50_us'],
+                res['crosshost_setpoint_latency_p99_us'])
+    assert 0.0 < p50 <= p99
+    received, sent = map(int, res['crosshost_setpoints'].split('/'))
+    assert 0 < received <= sent

@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from pam_actuator.bench.crosshost import read_arrivals
+from pam_actuator.bench.crosshost import WARMUP_S, read_arrivals
 from pam_actuator.tools import netns
 from pam_actuator.tools.netns import NetnsPair, available
 
@@ -89,7 +89,7 @@ def test_a_cut_link_stops_dds_delivery_and_a_restored_one_resumes_it(ros_domain_
                          text=True)
         try:
             assert 'matched' in talker.stdout.readline()
-            time.sleep(1.5)
+            time.sleep(WARMUP_S + 1.0)                   # the warm-up is not printed
             cut = time.monotonic()
             net.link_down()
             time.sleep(1.5)

@@ -49,8 +49,15 @@ def _percentile(values: list[float], q: float) -> float:
 
 
 # -- the probe's two ends (run inside the namespaces) ----------------------------------------
+#: Before the measured messages, messages marked -1 for this long, s: the subscriber's side
+#: of the match may come after the publisher's, and the first messages then wait for a
+#: retransmission (tens of ms), a start-up effect, not the link's.
+WARMUP_S = 2.0
+
+
 def talk(rate_hz: float, seconds: float, wait_s: float) -> int:
-    """Publish the send time (monotonic s) at ``rate_hz`` for ``seconds`` once matched."""
+    """Publish the send time (monotonic s) at ``rate_hz`` for ``seconds`` once matched, after
+    :data:`WARMUP_S` of messages marked -1."""
     import rclpy
     from std_msgs.msg import Float64
 
@@ -70,16 +77,18 @@ def talk(rate_hz: float, seconds: float, wait_s: float) -> int:
         print(json.dumps({'matched': True}), flush=True)
         period = 1.0 / rate_hz
         start = time.monotonic()
-        n = 0
+        k = n = 0                                # messages sent, measured ones
         while True:
-            due = start + n * period
+            due = start + k * period
             now = time.monotonic()
-            if now - start >= seconds:
+            if now - start >= WARMUP_S + seconds:
                 break
             if due > now:
                 time.sleep(due - now)
-            pub.publish(Float64(data=time.monotonic()))
-            n += 1
+            warm = time.monotonic() - start >= WARMUP_S
+            pub.publish(Float64(data=time.monotonic() if warm else -1.0))
+            k += 1
+            n += warm
         print(json.dumps({'sent': n}), flush=True)
         time.sleep(0.5)                           # the last ones are on their way
     finally:
@@ -101,6 +110,8 @@ def listen(seconds: float) -> int:
     out = sys.stdout
 
     def on_msg(msg) -> None:
+        if msg.data < 0.0:                       # the warm-up
+            return
         out.write(f'{msg.data!r} {time.monotonic()!r}\n')
         out.flush()
 
@@ -141,11 +152,25 @@ def _start_joints(net, joints: int, logs: Path, env: dict) -> list:
     for k in range(joints):
         log = open(logs / f'joint{k}.log', 'w')
         procs.append(net.run('b', [find_executable('pam-actuator'), 'bringup', '--composed',
-                                   '--namespace', f'/joint{k}', '--set', 'auto_enable=true'],
+                                   '--namespace', f'/joint{k}'],
                              env=env, stdout=log, stderr=subprocess.STDOUT,
                              start_new_session=True))
         log.close()
     return procs
+
+
+def _wait_enabled(logs: Path, joints: int, procs) -> str | None:
+    """Wait until every joint's bringup says it enabled the hardware; else why not."""
+    end = time.monotonic() + STARTUP_TIMEOUT_S
+    while time.monotonic() < end:
+        texts = [(logs / f'joint{k}.log').read_text() for k in range(joints)]
+        if all('hardware interface enabled' in t for t in texts):
+            return None
+        for k, p in enumerate(procs):
+            if p.poll() is not None:
+                return f'joint{k} exited ({p.returncode}): {texts[k].strip()[-200:]}'
+        time.sleep(0.2)
+    return f'the joints were not enabled within {STARTUP_TIMEOUT_S:g} s'
 
 
 def _stop(procs, timeout_s: float = 10.0) -> None:
@@ -184,6 +209,9 @@ def crosshost_latency(seconds: float = 10.0, rate_hz: float = 100.0, joints: int
     with NetnsPair() as net:
         try:
             procs = _start_joints(net, joints, logs, env)
+            why = _wait_enabled(logs, joints, procs)
+            if why is not None:
+                return {'errors': [why]}
             listener = net.run('b', me + ['listen', '--seconds',
                                           repr(seconds + STARTUP_TIMEOUT_S + 5.0)],
                                env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,

@@ -16,6 +16,9 @@ Phases, in this order (each can be skipped):
 ``ioboard``   board sample to command frame through driver:=ioboard over a pty at 500 Hz
               (the emulated board), beside the twin driver's loop latency at 500 Hz
 ``identify``  the fit of eq. (1) to 60 s of 1 kHz data of one muscle (one BLAS thread)
+``crosshost`` the commander-to-joint setpoint latency across a veth between two network
+              namespaces, two compositions running on the joints' side (needs root; skipped
+              with the reason otherwise)
 
 ``--quick`` shortens every duration (a smoke run, not a measurement); ``--hog`` runs a one-core
 CPU hog beside the ROS phases.  Absolute times mean
@@ -34,7 +37,8 @@ import time
 from ..errors import UsageError
 from .common import add_output_options, check_writable, fmt, write_json
 
-PHASES = ('core', 'latency', 'deadline', 'pacing', 'joints', 'identify', 'ioboard')
+PHASES = ('core', 'latency', 'deadline', 'pacing', 'joints', 'identify', 'ioboard',
+          'crosshost')
 
 #: (key, target text, test) of the table; None: reported, no target.
 TARGETS = (
@@ -73,16 +77,18 @@ TARGETS = (
     ('ioboard_loop_latency_p99_us', '-', None),
     ('ioboard_twin_loop_latency_p50_us', '-', None),
     ('ioboard_twin_loop_latency_p99_us', '-', None),
+    ('crosshost_setpoint_latency_p50_us', '-', None),
+    ('crosshost_setpoint_latency_p99_us', '-', None),
 )
 
 #: Durations (s) of the full run and of --quick.
 DURATIONS = {
     False: {'steps': 5000, 'offline_s': 12.0, 'latency_s': 10.0, 'deadline_s': 30.0,
             'pacing_s': 20.0, 'joints_s': 10.0, 'joints_limit': 4, 'identify_s': 60.0,
-            'identify_repeat': 3, 'ioboard_s': 10.0},
+            'identify_repeat': 3, 'ioboard_s': 10.0, 'crosshost_s': 20.0},
     True: {'steps': 300, 'offline_s': 1.0, 'latency_s': 1.0, 'deadline_s': 1.0,
            'pacing_s': 1.0, 'joints_s': 1.0, 'joints_limit': 1, 'identify_s': 5.0,
-           'identify_repeat': 1, 'ioboard_s': 2.0},
+           'identify_repeat': 1, 'ioboard_s': 2.0, 'crosshost_s': 1.0},
 }
 
 
@@ -130,7 +136,7 @@ def run_phases(phases: tuple[str, ...], quick: bool, priority: int = 0,
         out['twin_step_free_link_us'] = step_costs(
             record_trace(d['steps'], 'gravity'))['twin_step_us']
         out.update(offline_realtime_factor('fig7', d['offline_s']))
-    ros_phases = [p for p in ('latency', 'deadline', 'pacing', 'joints', 'ioboard')
+    ros_phases = [p for p in ('latency', 'deadline', 'pacing', 'joints', 'ioboard', 'crosshost')
                   if p in phases]
     if ros_phases:
         try:
@@ -185,6 +191,12 @@ def _ros_phases(out: dict, ros, phases: list[str], d: dict, priority: int) -> No
         _phase('ioboard', f'driver:=ioboard over a pty, the composition, 500 Hz, '
                f'{d["ioboard_s"]:g} s; then the twin driver\'s composition, 500 Hz')
         _merge(out, 'ioboard', ioboard_latency(d['ioboard_s']))
+    if 'crosshost' in phases:
+        from ..bench.crosshost import crosshost_latency
+
+        _phase('crosshost', f'setpoints at 100 Hz from one network namespace to another, two '
+               f'compositions at 500 Hz on the receiving side, {d["crosshost_s"]:g} s')
+        _merge(out, 'crosshost', crosshost_latency(d['crosshost_s']))
 
 
 def _merge(out: dict, phase: str, figures: dict) -> None:
