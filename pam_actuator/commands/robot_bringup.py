@@ -13,7 +13,8 @@ order of events is one joint's (:mod:`pam_actuator.commands.bringup`), for all o
    graph) and takes the local joints through configure and activate;
 4. the robot is enabled through the robot interface's ``enable`` (every joint or none); with
    ``--no-interface`` the joints stay armed and wait for an enable from elsewhere (the host of
-   a robot whose commander runs on another host);
+   a robot whose commander runs on another host), and, without a scenario, a joint's fault
+   does not end the run: the commander resets and enables it from afar;
 5. the joints' scenarios are played: in real time on the robot's ``joint_commands`` (one
    message for every joint, each sample), in lockstep each joint in its own loop;
 6. stop: the recorder, then each joint disabled, then the processes;
@@ -322,6 +323,8 @@ class _RobotSession:
                          if plan.play and not plan.lockstep else None)
         self.waiting_for: str | None = None
         self.failure: str | None = None
+        #: each local joint's state last told (riding out faults without the interface)
+        self._told: dict[str, str | None] = {}
 
     def spin(self, timeout_s: float) -> None:
         """Process every node's callbacks for up to ``timeout_s`` (s)."""
@@ -420,6 +423,18 @@ class _RobotSession:
         return self.failure is not None or any(s.hardware.faulted
                                                for s in self.sessions.values())
 
+    def rode_out(self) -> bool:
+        """A child exited (kept as :attr:`failure`); a joint's fault is only told."""
+        for name, s in self.sessions.items():
+            state = s.hardware.current
+            if state != self._told.get(name) and name in self.local:
+                self._told[name] = state
+                if state == 'fault':
+                    print(f'{name}: fault; the run goes on until a reset and enable from the '
+                          'commander, or Ctrl-C', flush=True)
+        self.failure = self.dead('while running')
+        return self.failure is not None
+
     def play(self, stop) -> None:
         """Play every joint's scenario, or run on for the duration or until a stop."""
         from ..tools.player import MIN_RATE_HZ, play_lockstep_joints, play_robot
@@ -442,7 +457,10 @@ class _RobotSession:
         else:
             print('running; Ctrl-C stops the robot' if plan.duration_s is None
                   else f'running for {plan.duration_s:g} s', flush=True)
-            Waiter(self.spin).wait_until(lambda: stop.is_set() or self.failed(),
+            # without the interface here, the commander is on another host: a fault (its
+            # e-stop, a setpoint watchdog on a cut link) is its to reset, not the end of the run
+            ended = self.failed if plan.interface else self.rode_out
+            Waiter(self.spin).wait_until(lambda: stop.is_set() or ended(),
                                          plan.duration_s or math.inf)
         if self.failure:
             raise Abort(self.failure)
