@@ -428,20 +428,22 @@ def _diagnostic(status, key: str) -> str:
 
 def test_setpoint_watchdog_latches_when_the_setpoints_stop_and_their_return_moves_nothing(
         suite_factory):
-    watchdog_s = 0.3
+    # in lockstep the watchdog counts twin time, and this observer publishes on the wall clock:
+    # a stall of the observer as long as the watchdog (on a loaded machine) would be a fault
+    watchdog_s = 0.5
     suite = suite_factory(safe_ramp_s=0.0, auto_enable=False, setpoint_watchdog_s=watchdog_s)
     obs = suite.observer
 
     def feed(twin_s: float) -> None:
-        """Setpoints every 20 ms of wall time for ``twin_s`` of twin time."""
+        """Setpoints every 10 ms of wall time for ``twin_s`` of twin time."""
         end = obs.sample_time_s + twin_s
         while obs.sample_time_s < end:
             obs.setpoints()
-            obs.spin(0.02)
+            obs.spin(0.01)
 
     try:
         suite.wait_enabled()
-        feed(4 * watchdog_s)                     # setpoints keep it alive
+        feed(3 * watchdog_s)                     # setpoints keep it alive
         assert obs.state == 'enabled', obs.last_error()
         stopped_at = obs.sample_time_s
         obs.wait(lambda: obs.state == 'fault', 30.0, 'the watchdog fault')
