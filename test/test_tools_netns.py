@@ -111,3 +111,40 @@ def test_a_cut_link_stops_dds_delivery_and_a_restored_one_resumes_it(ros_domain_
     print(f'{len(before)} before the cut, {len(during)} during it, {len(after)} after')
     assert len(before) > 50 and len(after) > 50
     assert during == []
+
+
+@pytest.mark.process
+@pytest.mark.skipif(REASON is not None, reason=str(REASON))
+def test_static_peers_connect_namespaces_with_discovery_on_localhost_and_only_they(ros_domain_id):
+    probe = [sys.executable, '-m', 'pam_actuator.bench.crosshost']
+    with NetnsPair() as net:
+        env = {side: NetnsPair.dds_env(ROS_DOMAIN_ID=str(ros_domain_id),
+                                       ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+                                       ROS_STATIC_PEERS=net.addresses[other])
+               for side, other in (('a', 'b'), ('b', 'a'))}
+        listener = net.run('b', probe + ['listen', '--seconds', '60'], env=env['b'],
+                           stdout=subprocess.PIPE, text=True)
+        talker = net.run('a', probe + ['talk', '--seconds', '1', '--rate-hz', '100',
+                                       '--wait-s', '30'], env=env['a'],
+                         stdout=subprocess.PIPE, text=True)
+        try:
+            talked = talker.communicate(timeout=60)[0]
+        finally:
+            listener.send_signal(2)
+            heard = listener.communicate(timeout=30)[0]
+    assert '"sent"' in talked, talked
+    assert len(read_arrivals(heard.splitlines())) > 50
+    # and without the peers, localhost discovery finds nothing across
+    with NetnsPair() as net:
+        env = NetnsPair.dds_env(ROS_DOMAIN_ID=str(ros_domain_id),
+                                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+        listener = net.run('b', probe + ['listen', '--seconds', '60'], env=env,
+                           stdout=subprocess.PIPE, text=True)
+        talker = net.run('a', probe + ['talk', '--seconds', '1', '--wait-s', '4'], env=env,
+                         stdout=subprocess.PIPE, text=True)
+        try:
+            talked = talker.communicate(timeout=60)[0]
+        finally:
+            listener.send_signal(2)
+            listener.communicate(timeout=30)
+    assert 'no subscriber' in talked, talked

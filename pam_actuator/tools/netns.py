@@ -15,8 +15,8 @@ restored, as a dropped network would be::
         ...
 
 DDS across the veth: :meth:`NetnsPair.dds_env` sets ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``
-(discovery by multicast on the veth, for which each namespace has a multicast route) and
-``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``: both namespaces see the same ``/dev/shm``, and Fast DDS's
+(discovery by multicast on the veth; Fast DDS sends it on each interface, no route is needed)
+and ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``: both namespaces see the same ``/dev/shm``, and Fast DDS's
 shared-memory transport would carry the data past the veth, so that a cut link would not cut it.
 
 Needs root (or CAP_NET_ADMIN and CAP_SYS_ADMIN) and the ``ip`` command of iproute2.  No ROS
@@ -37,8 +37,6 @@ DDS_ENV = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'FASTDDS_BUILTIN_TRANSPORT
            'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp'}
 #: Prefix of every namespace and interface this module makes (followed by the pid).
 PREFIX = 'pamnet'
-#: The multicast range that DDS discovery uses, routed onto the veth in each namespace.
-MULTICAST = '224.0.0.0/4'
 
 
 def _ip(*args: str, check: bool = True) -> subprocess.CompletedProcess:
@@ -126,7 +124,7 @@ class NetnsPair:
                 _ip('link', 'set', dev, 'netns', ns)
                 _ip('-n', ns, 'addr', 'add', f'{self.addresses[side]}/24', 'dev', dev)
                 _ip('-n', ns, 'link', 'set', 'lo', 'up')
-                self._up(side)
+                _ip('-n', ns, 'link', 'set', dev, 'up')
         except BaseException:
             self.close()
             raise
@@ -153,13 +151,8 @@ class NetnsPair:
         _ip('-n', self.names[side], 'link', 'set', self.devices[side], 'down')
 
     def link_up(self, side: str = 'a') -> None:
-        """Restore the link (and the multicast route, which went down with it)."""
-        self._up(side)
-
-    def _up(self, side: str) -> None:
-        ns, dev = self.names[side], self.devices[side]
-        _ip('-n', ns, 'link', 'set', dev, 'up')
-        _ip('-n', ns, 'route', 'replace', MULTICAST, 'dev', dev)
+        """Restore the link: ``ip link set up`` on ``side``'s end."""
+        _ip('-n', self.names[side], 'link', 'set', self.devices[side], 'up')
 
     # -- processes ------------------------------------------------------------------------
     def command(self, side: str, cmd: Sequence[str]) -> list[str]:
