@@ -195,7 +195,7 @@ def test_commander_across_the_link_tracks_stops_and_a_cut_link_is_the_safe_state
     # the joints' host rode out both faults: its run went on for the commander to reset
     told = (tmp_path / 'logs' / 'joints.log').read_text()
     for name in JOINTS:
-        assert f'{name}: fault; the run goes on' in told, told[-2000:]
+        assert f'{name}: fault' in told, told[-2000:]
     w = {name: writes(logs[name]) for name in JOINTS}
     # the e-stop: both joints' valves vented, until the reset
     vented = {name: vented_from(w[name], stop['asked'], stop_reset_at) for name in JOINTS}

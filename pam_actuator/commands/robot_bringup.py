@@ -13,10 +13,11 @@ order of events is one joint's (:mod:`pam_actuator.commands.bringup`), for all o
    graph) and takes the local joints through configure and activate;
 4. the robot is enabled through the robot interface's ``enable`` (every joint or none); with
    ``--no-interface`` the joints stay armed and wait for an enable from elsewhere (the host of
-   a robot whose commander runs on another host), and, without a scenario, a joint's fault
-   does not end the run: the commander resets and enables it from afar;
+   a robot whose commander runs on another host);
 5. the joints' scenarios are played: in real time on the robot's ``joint_commands`` (one
-   message for every joint, each sample), in lockstep each joint in its own loop;
+   message for every joint, each sample), in lockstep each joint in its own loop; a joint's
+   fault ends the play.  Without a scenario the robot runs on for a commander: a joint's fault
+   is printed and the robot stays up to be reset and enabled again;
 6. stop: the recorder, then each joint disabled, then the processes;
 7. each joint's metrics from the one bag, printed and with ``--json`` written as
    ``{"joints": {name: metrics}}``; ``--plot out.png`` writes ``out_<joint>.png``.
@@ -323,8 +324,6 @@ class _RobotSession:
                          if plan.play and not plan.lockstep else None)
         self.waiting_for: str | None = None
         self.failure: str | None = None
-        #: each local joint's state last told (riding out faults without the interface)
-        self._told: dict[str, str | None] = {}
 
     def spin(self, timeout_s: float) -> None:
         """Process every node's callbacks for up to ``timeout_s`` (s)."""
@@ -423,18 +422,6 @@ class _RobotSession:
         return self.failure is not None or any(s.hardware.faulted
                                                for s in self.sessions.values())
 
-    def rode_out(self) -> bool:
-        """A child exited (kept as :attr:`failure`); a joint's fault is only told."""
-        for name, s in self.sessions.items():
-            state = s.hardware.current
-            if state != self._told.get(name) and name in self.local:
-                self._told[name] = state
-                if state == 'fault':
-                    print(f'{name}: fault; the run goes on until a reset and enable from the '
-                          'commander, or Ctrl-C', flush=True)
-        self.failure = self.dead('while running')
-        return self.failure is not None
-
     def play(self, stop) -> None:
         """Play every joint's scenario, or run on for the duration or until a stop."""
         from ..tools.player import MIN_RATE_HZ, play_lockstep_joints, play_robot
@@ -455,13 +442,21 @@ class _RobotSession:
             play_robot(self.commands, [p.scenario for p in plan.plans.values()], rate, stop,
                        self.spin, duration_s=plan.duration_s, watch=self.failed)
         else:
+            # serving a commander: a joint's fault is reported and the robot stays up, to be
+            # reset and enabled again; only a child that exits ends the run
             print('running; Ctrl-C stops the robot' if plan.duration_s is None
                   else f'running for {plan.duration_s:g} s', flush=True)
-            # without the interface here, the commander is on another host: a fault (its
-            # e-stop, a setpoint watchdog on a cut link) is its to reset, not the end of the run
-            ended = self.failed if plan.interface else self.rode_out
-            Waiter(self.spin).wait_until(lambda: stop.is_set() or ended(),
-                                         plan.duration_s or math.inf)
+            seen = {name: s.hardware.current for name, s in self.sessions.items()}
+
+            def ended() -> bool:
+                for name, s in self.sessions.items():
+                    if s.hardware.current != seen[name]:
+                        seen[name] = s.hardware.current
+                        print(f'{name}: {seen[name]}', flush=True)
+                self.failure = self.dead('while running')
+                return stop.is_set() or self.failure is not None
+
+            Waiter(self.spin).wait_until(ended, plan.duration_s or math.inf)
         if self.failure:
             raise Abort(self.failure)
 
