@@ -212,3 +212,21 @@ def test_robot_phase_measures_a_robot_and_its_emergency_stop(tmp_path):
     # the robot's e-stop reached the joint: its time measured
     assert isinstance(res['robot_estop_ms_max'], float) and res['robot_estop_ms_max'] > 0
     assert res['robot_max_joints_500hz'] in (0, 1)
+
+
+@pytest.mark.process
+def test_crosshost_phase_measures_the_setpoint_latency_across_a_veth_or_says_why_not(tmp_path):
+    pytest.importorskip('rclpy')
+    from pam_actuator.tools.netns import available
+
+    res = _bench(tmp_path, '--only', 'crosshost')
+    reason = available()
+    if reason is not None:
+        assert reason in res['errors']['crosshost']
+        return
+    assert res['errors'] == {}, res['errors']
+    p50, p99 = (res['crosshost_setpoint_latency_p50_us'],
+                res['crosshost_setpoint_latency_p99_us'])
+    assert 0.0 < p50 <= p99
+    received, sent = map(int, res['crosshost_setpoints'].split('/'))
+    assert 0 < received <= sent

@@ -49,7 +49,10 @@ non-finite reading or command, a sensor fault or a driver error; ``fault`` latch
 ``reset`` or ``enable false``, in every lifecycle state.  The supervisor decides every valve
 command (the safe state outside ``enabled``, the single choke point: finite, within
 ``[0, limits.pressure_max_pa]``) and the shutdown ramp; this node is its shell: clock and
-timers, driver I/O, messages, services, parameters and lifecycle.  SIGINT/SIGTERM end with the
+timers, driver I/O, messages, services, parameters and lifecycle.  With
+``setpoint_watchdog_s`` > 0 (remote use) it also listens to ``torque_reference`` and
+``stiffness_reference``, only to tell the supervisor when a message arrived: enabled, none for
+that long is a fault.  SIGINT/SIGTERM end with the
 safe command written last, exit code 0.
 """
 
@@ -72,8 +75,8 @@ from ..supervisor.supervisor import (DISABLED, ENABLED, FAULT, MUSCLES, Supervis
                                      SupervisorConfig, Verdict)
 from .. import topics
 from .common import (ClockNs, Throttle, end_process, guard_services, heard, qos_command,
-                     qos_diagnostics, qos_latched, qos_sample, report_callback_fault, run_node,
-                     stamp_ns, status, to_time_msg)
+                     qos_diagnostics, qos_latched, qos_sample, qos_setpoint_input,
+                     report_callback_fault, run_node, stamp_ns, status, to_time_msg)
 from ..drivers.base import LinkFault, load_driver
 from .authority import SoleSource
 from .local import LocalTopics
@@ -89,7 +92,8 @@ PARAMETERS = ([n for n in SPEC if n.startswith(_PREFIXES)]
                  'lockstep', 'lockstep_patience_s', 'auto_enable', 'autostart', 'safe_state',
                  'safe_ramp_s', 'safe_cocontract_pa', 'enable_ramp_s', 'command_timeout_s',
                  'monitor_torque_margin_nm', 'monitor_pressure_margin_pa', 'monitor_periods',
-                 'diagnostics_rate_hz', 'executor', 'realtime_priority', 'loop_pacing'])
+                 'diagnostics_rate_hz', 'executor', 'realtime_priority', 'loop_pacing',
+                 'setpoint_watchdog_s'])
 # the sensor-fault detector (faults.*, with the controllers' model.* and valve epsilon) is
 # built once
 _READ_ONLY = ([n for n in SPEC if n.startswith(('twin.', 'faults.'))]
@@ -105,7 +109,9 @@ def _limits_text(p) -> str:
             f'[{p["limits.stiffness_min_nm_per_rad"]:g}, '
             f'{p["limits.stiffness_max_nm_per_rad"]:g}] N m/rad, force >= '
             f'{p["limits.force_min_n"]:g} N, command timeout {p["command_timeout_s"] * 1e3:g} '
-            f'ms, safe state {p["safe_state"]}')
+            f'ms, safe state {p["safe_state"]}' + (
+                f', setpoint watchdog {p["setpoint_watchdog_s"]:g} s'
+                if p['setpoint_watchdog_s'] > 0.0 else ''))
 
 
 def _lateness_values(lateness) -> dict[str, Any]:
@@ -283,6 +289,9 @@ class HardwareInterface(LocalTopics, LifecycleNode):
         #: per muscle, the last foreign-source verdict ('' : the paired source only)
         self._foreign = ['', '']
         self._throttle = Throttle(1.0)
+        #: setpoint_watchdog_s > 0: the setpoint topics, listened to for their arrivals only
+        self._setpoint_subs: list = []
+        self._watch_setpoints()
         self.dt_s = 1.0 / self.params['controller.rate_hz']
         self._paced = False
         self._reset_loop()
@@ -448,6 +457,7 @@ class HardwareInterface(LocalTopics, LifecycleNode):
     def _apply(self, changed: dict[str, Any]) -> None:
         """Runtime changes: the safe-state mode and the limits take effect at the next tick."""
         self.supervisor.config = SupervisorConfig.from_values(self.params.values)
+        self._watch_setpoints()
         self.get_logger().info(f'parameters set: {changed}; limits: {_limits_text(self.params)}')
 
     def _publish_state(self) -> None:
@@ -502,6 +512,37 @@ class HardwareInterface(LocalTopics, LifecycleNode):
     def _callback_fault(self, where: str, e: Exception) -> None:
         if report_callback_fault(self, where, e, self._throttle):
             self._callback_faults += 1
+
+    # -- the setpoint watchdog's arrivals -------------------------------------------------
+    def _watch_setpoints(self) -> None:
+        """Listen to the setpoint topics while ``setpoint_watchdog_s`` > 0 (raw: the content
+        is the allocator's business; only the arrival counts)."""
+        from std_msgs.msg import Float64
+
+        on = self.params['setpoint_watchdog_s'] > 0.0
+        if on and not self._setpoint_subs:
+            self._setpoint_subs = [
+                self.create_subscription(Float64, t, self._on_setpoint, qos_setpoint_input(),
+                                         raw=True)
+                for t in (topics.TORQUE_REFERENCE, topics.STIFFNESS_REFERENCE)]
+        elif not on and self._setpoint_subs:
+            for sub in self._setpoint_subs:
+                self.destroy_subscription(sub)
+            self._setpoint_subs = []
+
+    def _on_setpoint(self, _raw: bytes) -> None:
+        """A message on torque_reference or stiffness_reference: its arrival, in the samples'
+        time base (lockstep: the newest sample's stamp; real time: the node clock)."""
+        try:
+            sup = self.supervisor
+            if self.lockstep:
+                sample = sup.sample
+                if sample is not None:
+                    sup.on_setpoint(sample.stamp_ns)
+            else:
+                sup.on_setpoint(self._now_ns())
+        except Exception as e:
+            self._callback_fault('setpoint arrival', e)
 
     # -- commands and the loop ------------------------------------------------------------
     def _on_command(self, msg, i: int) -> None:
@@ -564,7 +605,7 @@ class HardwareInterface(LocalTopics, LifecycleNode):
         try:
             self.driver.read()
         except LinkFault as e:
-            sup.sensor_fault(str(e), self._now_ns())
+            sup.sensor_fault(str(e), self._loop_now_ns())
         if sup.state == FAULT:
             self._write_command()
 
@@ -659,16 +700,16 @@ class HardwareInterface(LocalTopics, LifecycleNode):
         try:
             m = self.driver.read()
         except LinkFault as e:              # the driver's link to the sensors failed
-            sup.sensor_fault(str(e), self._now_ns())
+            sup.sensor_fault(str(e), self._loop_now_ns())
             return
         ns = (int(round(m.time_s * 1e9)) if self.lockstep
               else self._now_ns())
         self.samples.publish(m, sup.on_sample(m, ns), self.driver)
 
-    def _now_ns(self) -> int | None:
+    def _loop_now_ns(self) -> int | None:
         """The loop's time for a period without a sample (the safe ramp's clock): the node
         clock in real time, as the samples' stamps; None in lockstep (twin time)."""
-        return None if self.lockstep else self.get_clock().now().nanoseconds
+        return None if self.lockstep else self._now_ns()
 
     def _safe_write(self, pa: float, pb: float, why: str, stamp: int | None) -> None:
         """A write on the safe path (shutdown, or after a refused write); never raises."""
@@ -696,6 +737,9 @@ class HardwareInterface(LocalTopics, LifecycleNode):
                       'rate_hz': p['controller.rate_hz'], 'safe_state': p['safe_state'],
                       **ages,
                       'command_timeout_ms': p['command_timeout_s'] * 1e3,
+                      'setpoint_watchdog_s': p['setpoint_watchdog_s'],
+                      'setpoint_age_s': ('none' if st.setpoint_age_s is None
+                                         else st.setpoint_age_s),
                       **_lateness_values(st.lateness),
                       'ticks': st.ticks, **self._pacing_values(),
                       'max_tick_compute_ms': self._compute_s * 1e3,
