@@ -80,9 +80,7 @@ def test_three_lockstep_joints_each_track_as_their_own_offline_loop(tmp_path, ro
         assert measured['namespace'] == f'/{tag}_{joint}'
         assert measured['stable'] is True
         assert measured['samples'] >= 0.95 * 500.0 * (scenario.duration_s - scenario.settle_s)
-        # on a quiet machine each joint is its offline loop to the fourth digit; on a loaded
-        # one a setpoint can count a sample late, which the bag's reference does not know
-        assert measured['torque_nrmse'] <= max(1.5 * offline['torque_nrmse'], 0.05)
+        assert measured['torque_nrmse'] <= 1.5 * offline['torque_nrmse']
         assert measured['stiffness_nrmse'] == pytest.approx(offline['stiffness_nrmse'],
                                                             rel=0.2, abs=0.005)
         assert measured['late_fraction'] == measured['held_fraction'] == 0.0

@@ -275,7 +275,11 @@ def _drive(plan: RobotPlan, children) -> RobotOutcome:
             executor.add_node(node)
             nodes.append(node)
             mine = [c for c in children if c.name.startswith(entry.name + '.')]
-            sessions[entry.name] = _Session(plan.plans[entry.name], mine, node, executor)
+            session = sessions[entry.name] = _Session(plan.plans[entry.name], mine, node,
+                                                      executor)
+            if session.relay is not None and plan.record_dir is not None:
+                # several loops outrun one recorder: each waits until its setpoints are had
+                session.relay.paced_by = session.setpoints
         robot_node = rclpy.create_node(f'{PLAYER_NODE_NAME}_bringup',
                                        namespace=plan.robot.namespace, context=context,
                                        start_parameter_services=False)

@@ -51,6 +51,8 @@ PLAYER_NODE_NAME = 'pam_setpoint'
 MIN_RATE_HZ = 200.0
 #: Where the allocator's force references go in a lockstep suite whose player is in the loop.
 RELAY_UPSTREAM = 'lockstep/allocator_force_references'
+#: The longest a paced relay waits for its setpoints to be delivered, s.
+PACE_TIMEOUT_S = 1.0
 
 
 class SetpointPublisher:
@@ -129,6 +131,10 @@ class LockstepRelay:
 
         qos = qos_latched()
         self.on_sample: Callable[[object], None] | None = None
+        #: If set: the references are passed on only once every subscriber of these
+        #: setpoints has them (a recorder that falls behind holds the loop instead of losing
+        #: messages: a recorder on a busy machine lost samples of three lockstep joints).
+        self.paced_by: SetpointPublisher | None = None
         self.relayed = 0
         self.downstream = node.create_publisher(JointState, topics.FORCE_REFERENCES, qos)
         self.upstream = node.create_subscription(JointState, upstream, self._on_references, qos)
@@ -137,6 +143,8 @@ class LockstepRelay:
         """First the next setpoint, then the references that let the loop go on."""
         if self.on_sample is not None:
             self.on_sample(msg)
+            if self.paced_by is not None:
+                self.paced_by.wait_delivered(PACE_TIMEOUT_S)
         self.downstream.publish(msg)
         self.relayed += 1
 
