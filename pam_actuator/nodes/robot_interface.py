@@ -124,14 +124,36 @@ class _Joint:
         self.state: str | None = None
 
     def listen(self, on: bool) -> None:
-        """Subscribe the joint's ``joint_states`` (``on``) or stop (the sample is forgotten)."""
+        """Subscribe the joint's ``joint_states`` (``on``) or stop (the sample is forgotten).
+
+        The subscription is the sampler node's, which no executor spins: the middleware keeps
+        the newest sample and :meth:`take` reads it at the robot state's rate, instead of a
+        callback per sample (500 a second per joint took a core for three joints)."""
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        sampler = self._node.sampler
         if on and self.sample_sub is None:
-            self.sample_sub = self._node.create_subscription(
+            self.sample_sub = sampler.create_subscription(
                 self._JointState, f'{self.entry.namespace}/{topics.JOINT_STATES}',
-                self._on_sample, qos_sample())
+                lambda msg: None, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
         elif not on and self.sample_sub is not None:
-            self._node.destroy_subscription(self.sample_sub)
+            sampler.destroy_subscription(self.sample_sub)
             self.sample_sub, self.sample = None, None
+
+    def take(self) -> None:
+        """Take the newest sample the middleware holds (if any) as :attr:`sample`."""
+        sub = self.sample_sub
+        if sub is None:
+            return
+        newest = None
+        while True:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, False)
+            if taken is None:
+                break
+            newest = taken[0]
+        if newest is not None:
+            self._on_sample(newest)
 
     def _on_sample(self, msg) -> None:
         if (len(msg.position) >= 1 and len(msg.velocity) >= 1 and len(msg.effort) >= 1
@@ -178,6 +200,11 @@ class RobotInterface(Node):
         self._DiagnosticArray = DiagnosticArray
         self._throttle = Throttle(1.0)
         from rclpy.callback_groups import ReentrantCallbackGroup
+
+        #: The joints' joint_states subscriptions, taken from at the state's rate, never
+        #: spun (see _Joint.listen).
+        self.sampler = Node(f'{NODE_NAME}_samples', namespace=self.get_namespace(),
+                            context=self.context, start_parameter_services=False)
 
         #: The joints' service clients and the calls' timeouts (see _Joint).
         self.calls_group = ReentrantCallbackGroup()
@@ -380,6 +407,7 @@ class RobotInterface(Node):
                 if value is not None:
                     self._apply_state(joint, value)
                 joint.listen(listened)
+                joint.take()
             samples = [j.sample for j in self.joints]
             if any(s is None for s in samples):
                 return
@@ -419,6 +447,11 @@ class RobotInterface(Node):
     def _callback_fault(self, where: str, e: Exception) -> None:
         if report_callback_fault(self, where, e, self._throttle):
             self.faults['callback'] += 1
+
+    def destroy_node(self) -> None:
+        """Destroy the sampler node too."""
+        self.sampler.destroy_node()
+        super().destroy_node()
 
 
 def _factory(args: list[str]) -> RobotInterface:
