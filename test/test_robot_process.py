@@ -26,11 +26,11 @@ pytest.importorskip('rclpy')
 
 pytestmark = pytest.mark.process
 
-#: A short Fig. 7 (as test_e2e_suite's).
+#: A short Fig. 7 (test_e2e_suite's, 2 s).
 PROFILE = """\
 name: robot_fig7
-duration_s: 3.0
-settle_s: 1.0
+duration_s: 2.0
+settle_s: 0.5
 torque: {type: sine, amplitude: 15, frequency_hz: 2.2}
 stiffness:
   - {type: constant, value: 60}
