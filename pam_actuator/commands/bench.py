@@ -88,11 +88,13 @@ TARGETS = (
 #: Durations (s) of the full run and of --quick.
 DURATIONS = {
     False: {'steps': 5000, 'offline_s': 12.0, 'latency_s': 10.0, 'deadline_s': 30.0,
-            'pacing_s': 20.0, 'joints_s': 10.0, 'joints_limit': 4, 'identify_s': 60.0,
+            'pacing_s': 20.0, 'pacing_rounds': 2, 'joints_s': 10.0, 'joints_limit': 4,
+            'identify_s': 60.0,
             'identify_repeat': 3, 'ioboard_s': 10.0, 'robot_s': 10.0, 'robot_limit': 4,
             'crosshost_s': 20.0},
     True: {'steps': 300, 'offline_s': 1.0, 'latency_s': 1.0, 'deadline_s': 1.0,
-           'pacing_s': 1.0, 'joints_s': 1.0, 'joints_limit': 1, 'identify_s': 5.0,
+           'pacing_s': 1.0, 'pacing_rounds': 1, 'joints_s': 1.0, 'joints_limit': 1,
+           'identify_s': 5.0,
            'identify_repeat': 1, 'ioboard_s': 2.0, 'robot_s': 1.0, 'robot_limit': 1,
            'crosshost_s': 1.0},
 }
@@ -183,9 +185,10 @@ def _ros_phases(out: dict, ros, phases: list[str], d: dict, priority: int) -> No
         out['late_fraction'] = out.get('late_fraction_500hz')
         out['held_fraction'] = out.get('held_fraction_500hz')
     if 'pacing' in phases:
-        _phase('pacing', f'one suite, loop_pacing timer and deadline in turn, twice, 500 Hz, '
+        _phase('pacing', f'one suite, loop_pacing timer and deadline in turn, '
+               f'{d["pacing_rounds"]} time(s), 500 Hz, '
                f'{d["pacing_s"]:g} s each')
-        _merge(out, 'pacing', ros.pacing_ab(d['pacing_s']))
+        _merge(out, 'pacing', ros.pacing_ab(d['pacing_s'], rounds=d['pacing_rounds']))
     if 'joints' in phases:
         _phase('joints', f'one composition alone at 500 Hz, {d["joints_s"]:g} s: its CPU')
         cpu = ros.composed_cpu(d['joints_s'])

@@ -170,13 +170,12 @@ def run(args: argparse.Namespace) -> int:
     plan = RobotPlan(args)
     spaces = [j.namespace for j in plan.local] + (
         [plan.robot.namespace] if plan.interface else [])
-    for ns in spaces:
-        taken = namespace_in_use(ns)
-        if taken:
-            print(f'pam-actuator bringup: error: namespace {ns} is in use by '
-                  f'{", ".join(taken)}: stop that suite or give another namespace in the robot '
-                  'file', file=sys.stderr)
-            return 2
+    taken = namespace_in_use(spaces)                  # one probe for every namespace
+    if taken:
+        print(f'pam-actuator bringup: error: a namespace of the robot is in use by '
+              f'{", ".join(taken)}: stop that suite or give another namespace in the robot '
+              'file', file=sys.stderr)
+        return 2
     remote = [j.name for j in plan.robot.joints if j not in plan.local]
     print(f'robot {plan.robot.name}: joints here {", ".join(j.name for j in plan.local) or "none"}'
           + (f', elsewhere {", ".join(remote)}' if remote else '')

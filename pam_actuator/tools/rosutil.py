@@ -8,7 +8,7 @@ import re
 import signal
 import threading
 from contextlib import contextmanager
-from typing import Iterator
+from typing import Iterator, Sequence
 
 from ..errors import UsageError
 
@@ -121,9 +121,10 @@ class StopSignal:
 PROBE_WAIT_S = 3.0
 
 
-def suite_nodes_in(namespace: str, wait_s: float = PROBE_WAIT_S) -> list[str]:
-    """The nodes of a joint's suite (:data:`pam_actuator.topics.NODE_NAMES`) already on the
-    graph in ``namespace``, found by listening for up to ``wait_s`` (less once one is seen).
+def suite_nodes_in(namespace: str | Sequence[str], wait_s: float = PROBE_WAIT_S) -> list[str]:
+    """The nodes of a joint's suite (:data:`pam_actuator.topics.NODE_NAMES`, and the robot
+    interface) already on the graph in ``namespace`` (one, or several at once), found by
+    listening for up to ``wait_s`` (less once one is seen).
 
     Runs in a child interpreter (:func:`namespace_in_use`), so that the caller has no DDS
     thread when it starts the suite's processes.
@@ -135,17 +136,18 @@ def suite_nodes_in(namespace: str, wait_s: float = PROBE_WAIT_S) -> list[str]:
 
     from ..topics import NODE_NAMES
 
-    names = set(NODE_NAMES.values())
-    ns = namespace.rstrip('/') or '/'
+    names = set(NODE_NAMES.values()) | {'robot_interface'}
+    spaces = {ns.rstrip('/') or '/' for ns in ([namespace] if isinstance(namespace, str)
+                                               else namespace)}
     ctx = Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node('pam_namespace_probe', context=ctx)
     try:
         end = time.monotonic() + wait_s
         while True:
-            found = sorted(f'{ns.rstrip("/")}/{n}' for n, space in
+            found = sorted(f'{space.rstrip("/")}/{n}' for n, space in
                            node.get_node_names_and_namespaces()
-                           if n in names and (space.rstrip('/') or '/') == ns)
+                           if n in names and (space.rstrip('/') or '/') in spaces)
             if found or time.monotonic() >= end:
                 return found
             time.sleep(0.05)
@@ -154,15 +156,17 @@ def suite_nodes_in(namespace: str, wait_s: float = PROBE_WAIT_S) -> list[str]:
         rclpy.try_shutdown(context=ctx)
 
 
-def namespace_in_use(namespace: str, wait_s: float = PROBE_WAIT_S) -> list[str]:
-    """:func:`suite_nodes_in`, in a child interpreter; [] when the probe cannot run."""
+def namespace_in_use(namespace: str | Sequence[str], wait_s: float = PROBE_WAIT_S) -> list[str]:
+    """:func:`suite_nodes_in` (one namespace or several, in one probe), in a child
+    interpreter; [] when the probe cannot run."""
     import subprocess
     import sys
 
+    spaces = [namespace] if isinstance(namespace, str) else list(namespace)
     code = ('import sys\nfrom pam_actuator.tools.rosutil import suite_nodes_in\n'
-            'print("\\n".join(suite_nodes_in(sys.argv[1], float(sys.argv[2]))))\n')
+            'print("\\n".join(suite_nodes_in(sys.argv[2:], float(sys.argv[1]))))\n')
     try:
-        out = subprocess.run([sys.executable, '-c', code, namespace, str(wait_s)],
+        out = subprocess.run([sys.executable, '-c', code, str(wait_s), *spaces],
                              capture_output=True, text=True, timeout=wait_s + 60.0,
                              stdin=subprocess.DEVNULL)
     except (OSError, subprocess.TimeoutExpired):
