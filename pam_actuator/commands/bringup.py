@@ -284,10 +284,7 @@ def run(args: argparse.Namespace) -> int:
 
         plan.record_dir = place_recording(plan.record_dir, plan.replaces, outcome.played)
     if outcome.lateness:
-        late = outcome.lateness
-        print(f'lateness: late_fraction {late["late_fraction"]:.4g}, held_fraction '
-              f'{late["held_fraction"]:.4g}, longest gap {late["longest_gap_ms"]:.3g} ms '
-              f'(of {late["enabled_periods"]:.0f} enabled periods)', flush=True)
+        print_lateness('lateness', outcome.lateness)
     metrics = None
     if plan.record_dir is not None and (plan.record_dir / 'metadata.yaml').is_file():
         if not plan.temporary_bag:
@@ -298,12 +295,9 @@ def run(args: argparse.Namespace) -> int:
             settle = plan.scenario.settle_s if plan.scenario else DEFAULT_SETTLE_S
             end = plan.duration_s
             try:
-                s = plan.settings
-                probed = s['twin.link_locked'] and s['twin.stiffness_probe_amplitude_rad'] > 0
-                probe_hz = s['twin.stiffness_probe_frequency_hz'] if probed else None
                 metrics = analyse(plan.record_dir, settle, end, plan.namespace, plan.plot,
                                   plan.json, extra={**_run_info(plan), **outcome.lateness},
-                                  probe_hz=probe_hz)
+                                  probe_hz=probe_hz(plan.settings))
             except UsageError as e:
                 if not (outcome.fault or outcome.error):
                     raise
@@ -333,6 +327,78 @@ def run(args: argparse.Namespace) -> int:
     if metrics is not None and metrics.get('stable') is False:
         print('pam-actuator bringup: the run was not stable (see the metrics)', file=sys.stderr)
     return 130 if outcome.interrupted and not outcome.played else 0
+
+
+def probe_hz(settings) -> float | None:
+    """The stiffness probe's frequency (Hz) when the settings run the twin's probe, else None
+    (what the bag's analysis takes)."""
+    probed = (settings['twin.link_locked']
+              and settings['twin.stiffness_probe_amplitude_rad'] > 0)
+    return settings['twin.stiffness_probe_frequency_hz'] if probed else None
+
+
+def print_lateness(label: str, late: dict[str, float]) -> None:
+    """One line of :data:`LATENESS_KEYS`, after ``label``."""
+    print(f'{label}: late_fraction {late["late_fraction"]:.4g}, held_fraction '
+          f'{late["held_fraction"]:.4g}, longest gap {late["longest_gap_ms"]:.3g} ms '
+          f'(of {late["enabled_periods"]:.0f} enabled periods)', flush=True)
+
+
+def first_dead(children, when: str = 'during start-up') -> str | None:
+    """The first of ``children`` that exited, with the tail of its log, or None."""
+    for c in children:
+        code = c.poll()
+        if code is not None:
+            return f'{c.name} exited {when} with code {code}:\n{c.log_tail()}'
+    return None
+
+
+def wait_connected(waiter: Waiter, missing, children, what: str) -> None:
+    """Wait until ``missing()`` is None (``what`` names the whole in the messages: suite,
+    robot), then mark every child up."""
+    waiting_for: list[str | None] = [None]
+
+    def connected() -> bool:
+        waiting_for[0] = missing()
+        return waiting_for[0] is None
+
+    start = time.monotonic()
+    waiter.wait_until(connected, STARTUP_TIMEOUT_S,
+                      lambda: f'the {what} did not come up within {STARTUP_TIMEOUT_S:g} s: '
+                      f'waiting for {waiting_for[0]}')
+    print(f'{what} up in {time.monotonic() - start:.1f} s', flush=True)
+    for child in children:
+        child.up = True
+
+
+def enable_until_accepted(waiter: Waiter, client, call_timeout_s: float, what: str) -> None:
+    """Call ``client`` (SetBool, true) until it accepts, for up to :data:`ENABLE_TIMEOUT_S`;
+    :class:`~pam_actuator.tools.waiting.Abort` with the last refusal after that."""
+    from std_srvs.srv import SetBool
+
+    deadline = time.monotonic() + ENABLE_TIMEOUT_S
+    reason = ''
+    while time.monotonic() < deadline:
+        waiter.check()
+        answer = waiter.call_service(client, SetBool.Request(data=True), call_timeout_s)
+        if answer is not None and answer.success:
+            return
+        reason = answer.message if answer is not None else reason
+        waiter.check()
+        waiter.stop.wait(0.2)
+    raise Abort(f'{what} refused for {ENABLE_TIMEOUT_S:g} s: {reason or "no answer"}')
+
+
+def stop_recorder(children, spin) -> None:
+    """SIGINT to the child ``recorder`` (if any), spinning ``spin`` meanwhile (in lockstep
+    the loop runs through this process), then escalate if it did not end within 10 s."""
+    from ..tools.suite import stop_children
+
+    recorder = [c for c in children if c.name == 'recorder']
+    for child in recorder:
+        child.interrupt()
+        Waiter(spin, period_s=0.02).wait_until(lambda: child.poll() is not None, 10.0)
+    stop_children(recorder)
 
 
 def _run_info(plan: Plan) -> dict[str, Any]:
@@ -468,7 +534,6 @@ class _Session:
         self.expected_nodes = set(NODE_NAMES.values())
         if plan.record_dir is not None:
             self.expected_nodes.add(RECORDER_NODE_NAME)
-        self.waiting_for: str | None = None
         #: A child that exited while the suite ran (the error of the run), or None.
         self.failure: str | None = None
 
@@ -478,11 +543,7 @@ class _Session:
 
     def dead(self, when: str = 'during start-up') -> str | None:
         """The first child that exited, with the tail of its log, or None."""
-        for c in self.children:
-            code = c.poll()
-            if code is not None:
-                return f'{c.name} exited {when} with code {code}:\n{c.log_tail()}'
-        return None
+        return first_dead(self.children, when)
 
     def missing(self) -> str | None:
         """What is still missing, or None when the suite is connected."""
@@ -506,17 +567,7 @@ class _Session:
 
     def connect(self, waiter: Waiter) -> None:
         """Wait until every node is up and connected (graph state, no fixed sleeps)."""
-        def connected() -> bool:
-            self.waiting_for = self.missing()
-            return self.waiting_for is None
-
-        start = time.monotonic()
-        waiter.wait_until(connected, STARTUP_TIMEOUT_S,
-                          lambda: f'the suite did not come up within {STARTUP_TIMEOUT_S:g} s: '
-                          f'waiting for {self.waiting_for}')
-        print(f'suite up in {time.monotonic() - start:.1f} s', flush=True)
-        for child in self.children:
-            child.up = True
+        wait_connected(waiter, self.missing, self.children, 'suite')
 
     def recorder_on_every_topic(self, waiter: Waiter) -> None:
         """With a recording: wait until the recorder is on the topics that configure made
@@ -559,8 +610,6 @@ class _Session:
 
     def enable(self, waiter: Waiter) -> None:
         """Enable the twin (repeat until accepted), or wait for the user's enable of real I/O."""
-        from std_srvs.srv import SetBool
-
         client = self.enable_client
         if self.plan.driver != 'twin' and not self.plan.enable_real_io:
             print(f'driver {self.plan.driver}: waiting for an explicit enable, e.g. ros2 '
@@ -568,19 +617,9 @@ class _Session:
                   flush=True)
             waiter.wait_until(lambda: self.hardware.current == 'enabled', math.inf)
             return
-        deadline = time.monotonic() + ENABLE_TIMEOUT_S
-        reason = ''
-        while time.monotonic() < deadline:
-            waiter.check()
-            answer = waiter.call_service(client, SetBool.Request(data=True), 5.0)
-            if answer is not None and answer.success:
-                print('hardware interface enabled', flush=True)
-                self.hardware.enabled_once = True
-                return
-            reason = answer.message if answer is not None else reason
-            waiter.check()
-            waiter.stop.wait(0.2)
-        raise Abort(f'enable refused for {ENABLE_TIMEOUT_S:g} s: {reason or "no answer"}')
+        enable_until_accepted(waiter, client, 5.0, 'enable')
+        print('hardware interface enabled', flush=True)
+        self.hardware.enabled_once = True
 
     def failed(self) -> bool:
         """A child exited (kept as :attr:`failure`), or the hardware went to fault."""
@@ -615,14 +654,7 @@ class _Session:
         mattering) before its force controllers are stopped."""
         from std_srvs.srv import SetBool
 
-        from ..tools.suite import stop_children
-
-        recorder = [c for c in self.children if c.name == 'recorder']
-        for child in recorder:
-            # SIGINT and keep spinning meanwhile: in lockstep the loop runs through this process
-            child.interrupt()
-            Waiter(self.spin, period_s=0.02).wait_until(lambda: child.poll() is not None, 10.0)
-        stop_children(recorder)                  # escalates if it did not end
+        stop_recorder(self.children, self.spin)
         if self.hardware.current != 'enabled' or not self.enable_client.service_is_ready():
             return
         answer = Waiter(self.spin).call_service(self.enable_client, SetBool.Request(data=False),

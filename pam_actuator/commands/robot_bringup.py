@@ -29,7 +29,6 @@ import argparse
 import math
 import sys
 import tempfile
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -37,7 +36,8 @@ from typing import Any
 from ..core.robot import JointEntry, Robot, RobotFileError, load_robot
 from ..errors import UsageError
 from ..tools.waiting import Abort, Waiter
-from .bringup import ENABLE_TIMEOUT_S, STARTUP_TIMEOUT_S, Plan, _Session
+from .bringup import (Plan, _Session, enable_until_accepted, first_dead, print_lateness,
+                      probe_hz, stop_recorder, wait_connected)
 
 __all__ = ['RobotPlan', 'RobotOutcome', 'run', 'value_text']
 
@@ -195,9 +195,7 @@ def run(args: argparse.Namespace) -> int:
         plan.record_dir = place_recording(plan.record_dir, plan.replaces, outcome.played)
     for name, late in outcome.lateness.items():
         if late:
-            print(f'{name} lateness: late_fraction {late["late_fraction"]:.4g}, held_fraction '
-                  f'{late["held_fraction"]:.4g}, longest gap {late["longest_gap_ms"]:.3g} ms '
-                  f'(of {late["enabled_periods"]:.0f} enabled periods)', flush=True)
+            print_lateness(f'{name} lateness', late)
     unstable = _analyse(plan, outcome)
     if plan.temporary_bag:
         import shutil
@@ -239,12 +237,10 @@ def _analyse(plan: RobotPlan, outcome: RobotOutcome) -> list[str]:
             plot = str(path.with_name(f'{path.stem}_{entry.name}{path.suffix}'))
         print(f'joint {entry.name}:')
         try:
-            s = p.settings
-            probed = s['twin.link_locked'] and s['twin.stiffness_probe_amplitude_rad'] > 0
             out[entry.name] = analyse(
                 plan.record_dir, p.scenario.settle_s, plan.duration_s, p.namespace, plot, None,
                 extra={**_run_info(p), **outcome.lateness.get(entry.name, {})},
-                probe_hz=s['twin.stiffness_probe_frequency_hz'] if probed else None)
+                probe_hz=probe_hz(p.settings))
         except UsageError as e:
             if not (outcome.faulted or outcome.error):
                 raise
@@ -325,7 +321,6 @@ class _RobotSession:
         self.commands = (RobotCommandPublisher(node, plan.robot.namespace,
                                                len(plan.robot.joints))
                          if plan.play and not plan.lockstep else None)
-        self.waiting_for: str | None = None
         self.failure: str | None = None
 
     def spin(self, timeout_s: float) -> None:
@@ -334,11 +329,7 @@ class _RobotSession:
 
     def dead(self, when: str = 'during start-up') -> str | None:
         """The first child that exited, with the tail of its log, or None."""
-        for c in self.children:
-            code = c.poll()
-            if code is not None:
-                return f'{c.name} exited {when} with code {code}:\n{c.log_tail()}'
-        return None
+        return first_dead(self.children, when)
 
     def missing(self) -> str | None:
         """What is still missing, or None when every joint and the robot are connected."""
@@ -369,17 +360,7 @@ class _RobotSession:
 
     def connect(self, waiter: Waiter) -> None:
         """Wait until every joint and the robot interface are up and connected."""
-        def connected() -> bool:
-            self.waiting_for = self.missing()
-            return self.waiting_for is None
-
-        start = time.monotonic()
-        waiter.wait_until(connected, STARTUP_TIMEOUT_S,
-                          lambda: f'the robot did not come up within {STARTUP_TIMEOUT_S:g} s: '
-                          f'waiting for {self.waiting_for}')
-        print(f'robot up in {time.monotonic() - start:.1f} s', flush=True)
-        for child in self.children:
-            child.up = True
+        wait_connected(waiter, self.missing, self.children, 'robot')
 
     def lifecycle_up(self, waiter: Waiter) -> None:
         """Configure and activate the joints of this host (the others' hosts do theirs)."""
@@ -391,8 +372,6 @@ class _RobotSession:
     def enable(self, waiter: Waiter) -> None:
         """Enable the robot through its interface (repeat until every joint accepts), or,
         without an interface here, wait for an enable from elsewhere."""
-        from std_srvs.srv import SetBool
-
         plans = list(self.plan.plans.values())
         real_io = any(p.driver != 'twin' for p in plans) and not plans[0].enable_real_io
         if not self.plan.interface or real_io:
@@ -402,19 +381,7 @@ class _RobotSession:
             waiter.wait_until(lambda: all(s.hardware.current == 'enabled'
                                           for s in self.sessions.values()), math.inf)
         else:
-            deadline = time.monotonic() + ENABLE_TIMEOUT_S
-            reason = ''
-            while True:
-                waiter.check()
-                answer = waiter.call_service(self.enable_client, SetBool.Request(data=True),
-                                             10.0)
-                if answer is not None and answer.success:
-                    break
-                reason = answer.message if answer is not None else reason
-                if time.monotonic() >= deadline:
-                    raise Abort(f'robot enable refused for {ENABLE_TIMEOUT_S:g} s: '
-                                f'{reason or "no answer"}')
-                waiter.stop.wait(0.2)
+            enable_until_accepted(waiter, self.enable_client, 10.0, 'robot enable')
             print(f'robot {self.plan.robot.name} enabled', flush=True)
         for s in self.sessions.values():
             s.hardware.enabled_once = True
@@ -465,12 +432,6 @@ class _RobotSession:
 
     def finish(self) -> None:
         """The recorder first, then every joint disabled (each by its own enable service)."""
-        from ..tools.suite import stop_children
-
-        recorder = [c for c in self.children if c.name == 'recorder']
-        for child in recorder:
-            child.interrupt()
-            Waiter(self.spin, period_s=0.02).wait_until(lambda: child.poll() is not None, 10.0)
-        stop_children(recorder)
+        stop_recorder(self.children, self.spin)
         for name, s in self.sessions.items():
             s.finish()
