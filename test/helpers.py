@@ -188,3 +188,57 @@ def assert_safe(rows, ramp_ticks: int, ramp_done: bool = False) -> None:
         np.testing.assert_array_equal(p, 0.0)
     elif len(p) > ramp_ticks + 1:
         np.testing.assert_array_equal(p[ramp_ticks + 1:], 0.0)
+
+
+def short_fig7(name: str, duration_s: float, settle_s: float) -> str:
+    """A short Fig. 7 scenario file's text: torque 2.2 Hz +-15 N m with stiffness 60 +-15
+    N m/rad at 0.37 Hz, the link locked."""
+    return (f'name: {name}\nduration_s: {duration_s}\nsettle_s: {settle_s}\n'
+            'torque: {type: sine, amplitude: 15, frequency_hz: 2.2}\n'
+            'stiffness:\n'
+            '  - {type: constant, value: 60}\n'
+            '  - {type: sine, amplitude: 15, frequency_hz: 0.37}\n'
+            'set:\n'
+            '  twin.link_locked: true\n')
+
+
+class Emulator:
+    """``pam-actuator emulate`` in a process (``args``: its transport and faults), its output
+    and the driver_config it wrote, with the link timeout raised to 400 ms for a shared
+    machine, where a test may pause the link for tens of ms without it being dead, and the
+    board's watchdog at ``board_watchdog_ms``."""
+
+    def __init__(self, tmp_path: Path, *args: str, rate_hz: float = 500,
+                 board_watchdog_ms: int = 300) -> None:
+        import subprocess
+
+        self.config = tmp_path / 'board.yaml'
+        self.log = tmp_path / 'emulate.log'
+        self.proc = subprocess.Popen(
+            [sys.executable, '-m', 'pam_actuator.cli', 'emulate', *args, '--set',
+             f'controller.rate_hz={rate_hz:g}', '--write-config', str(self.config),
+             '--duration', '120'],
+            stdout=self.log.open('w'), stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 30
+        while not self.config.exists():
+            assert self.proc.poll() is None, self.log.read_text()
+            assert time.monotonic() < deadline, 'the emulator wrote no driver_config'
+            time.sleep(0.05)
+        text = self.config.read_text()
+        self.config.write_text(
+            text.replace('link_timeout: 100 ms', 'link_timeout: 400 ms')
+            .replace('board_watchdog: 100 ms', f'board_watchdog: {board_watchdog_ms} ms'))
+
+    def wait_for(self, text: str, timeout_s: float = 30.0) -> bool:
+        """True once ``text`` is in the emulator's output (within ``timeout_s``)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if text in self.log.read_text():
+                return True
+            time.sleep(0.1)
+        return False
+
+    def close(self) -> None:
+        """Stop the emulator."""
+        self.proc.terminate()
+        self.proc.wait(10)

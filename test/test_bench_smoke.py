@@ -118,13 +118,20 @@ def test_late_and_held_fractions_are_those_of_the_window():
     assert ros.rate_suffix(1000.0) == '1khz' and ros.rate_suffix(500.0) == '500hz'
 
 
+def _ros_env(base: int, span: int) -> dict[str, str]:
+    """This process's environment with a ROS domain of its own (``base`` + pid % ``span``),
+    discovery on this host only."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(base + os.getpid() % span)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    return env
+
+
 @pytest.mark.process
 @pytest.mark.slow
 def test_latency_phase_runs_the_suite_and_the_floor(tmp_path):
     pytest.importorskip('rclpy')
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(60 + os.getpid() % 40)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env = _ros_env(60, 40)
     res = _bench(tmp_path, '--only', 'latency', env=env)
     assert res['errors'] == {}, res['errors']
     # a --quick window on a loaded 2-core machine may leave a latency without an answered
@@ -147,9 +154,7 @@ def test_latency_phase_runs_the_suite_and_the_floor(tmp_path):
 @pytest.mark.slow
 def test_deadline_and_joints_phases_measure_processes_and_composition(tmp_path):
     pytest.importorskip('rclpy')
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(100 + os.getpid() % 20)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env = _ros_env(100, 20)
     res = _bench(tmp_path, '--only', 'deadline', '--only', 'pacing', '--only', 'joints',
                  env=env)
     assert res['errors'] == {}, res['errors']
@@ -181,9 +186,7 @@ def test_deadline_and_joints_phases_measure_processes_and_composition(tmp_path):
 @pytest.mark.slow
 def test_ioboard_phase_measures_board_sample_to_command(tmp_path):
     pytest.importorskip('rclpy')
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(140 + os.getpid() % 20)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env = _ros_env(140, 20)
     res = _bench(tmp_path, '--only', 'ioboard', env=env)
     assert res['errors'] == {}, res['errors']
     # the board received Command frames answering its samples, and timed each
@@ -198,9 +201,7 @@ def test_ioboard_phase_measures_board_sample_to_command(tmp_path):
 @pytest.mark.slow
 def test_robot_phase_measures_a_robot_and_its_emergency_stop(tmp_path):
     pytest.importorskip('rclpy')
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(160 + os.getpid() % 20)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env = _ros_env(160, 20)
     res = _bench(tmp_path, '--only', 'robot', env=env)
     assert res['errors'] == {}, res['errors']
     trial = res['robot_trials'][0]

@@ -21,7 +21,7 @@ from pam_actuator.core.params import Settings
 from pam_actuator.nodes.params import NODE_SPEC
 from pam_actuator.sim.scenarios import load_scenario
 
-from helpers import PAM, group_alive
+from helpers import PAM, group_alive, short_fig7
 
 pytest.importorskip('rclpy')
 
@@ -29,17 +29,7 @@ pytestmark = pytest.mark.process
 
 RATE_HZ = 500.0
 #: A short Fig. 7: torque 2.2 Hz +-15 N m with stiffness 60 +-15 N m/rad at 0.37 Hz.
-PROFILE = """\
-name: e2e_fig7
-duration_s: 3.0
-settle_s: 1.0
-torque: {type: sine, amplitude: 15, frequency_hz: 2.2}
-stiffness:
-  - {type: constant, value: 60}
-  - {type: sine, amplitude: 15, frequency_hz: 0.37}
-set:
-  twin.link_locked: true
-"""
+PROFILE = short_fig7('e2e_fig7', 3.0, 1.0)
 CHILDREN = ('hardware_interface', 'force_controller_a', 'force_controller_b', 'allocator',
             'recorder')
 

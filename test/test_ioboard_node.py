@@ -13,12 +13,13 @@ show.  No test asserts a time.
 
 from __future__ import annotations
 
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
+
+from helpers import Emulator
 
 pytest.importorskip('rclpy')
 
@@ -29,32 +30,6 @@ pytestmark = pytest.mark.ros
 RATE_HZ = 500.0
 COMMAND_PA = (3.0e5, 2.5e5)
 CLI = [sys.executable, '-m', 'pam_actuator.cli']
-
-
-class Emulator:
-    """``pam-actuator emulate --serial`` in a process, and the driver_config it wrote (its
-    link timeout raised for a shared machine, where the test process may pause; the board's
-    watchdog above it, so that a quiet link is the node's fault to find, not the board's)."""
-
-    def __init__(self, tmp_path: Path, *args: str) -> None:
-        self.config = tmp_path / 'board.yaml'
-        self.log = tmp_path / 'emulate.log'
-        self.proc = subprocess.Popen(
-            CLI + ['emulate', '--serial', *args, '--set', f'controller.rate_hz={RATE_HZ:g}',
-                   '--write-config', str(self.config), '--duration', '120'],
-            stdout=self.log.open('w'), stderr=subprocess.STDOUT)
-        deadline = time.monotonic() + 30
-        while not self.config.exists():
-            assert self.proc.poll() is None, self.log.read_text()
-            assert time.monotonic() < deadline, 'the emulator wrote no driver_config'
-            time.sleep(0.05)
-        text = self.config.read_text()
-        self.config.write_text(text.replace('link_timeout: 100 ms', 'link_timeout: 400 ms')
-                               .replace('board_watchdog: 100 ms', 'board_watchdog: 1000 ms'))
-
-    def close(self) -> None:
-        self.proc.terminate()
-        self.proc.wait(10)
 
 
 def make_node(ctx, config: Path):
@@ -105,7 +80,7 @@ BAD_FILES = [
 
 def test_a_bad_calibration_is_refused_at_configure_and_the_node_stays_up(
         tmp_path, ros_context, executor):
-    emu = Emulator(tmp_path)
+    emu = Emulator(tmp_path, '--serial', rate_hz=RATE_HZ, board_watchdog_ms=1000)
     try:
         good = emu.config.read_text()
         path = tmp_path / 'bad.yaml'
@@ -153,7 +128,8 @@ def test_a_failing_link_puts_an_enabled_node_in_its_safe_state(
     from pam_actuator.drivers import protocol as P
 
     faults, start_text, reason = LINK_FAULTS[kind]
-    emu = Emulator(tmp_path, *(a for f in faults for a in ('--fault', f)))
+    emu = Emulator(tmp_path, '--serial', *(a for f in faults for a in ('--fault', f)),
+                   rate_hz=RATE_HZ, board_watchdog_ms=1000)
     try:
         node = make_node(ros_context, emu.config)
         executor.add_node(node)

@@ -15,45 +15,14 @@ from pathlib import Path
 
 import pytest
 
+from helpers import Emulator
+
 pytest.importorskip('rclpy')
 
 from pam_actuator.tools.suite import find_executable, ros_args  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.process]
 PAM = [sys.executable, '-m', 'pam_actuator.cli']
-
-
-class Emulator:
-    """``pam-actuator emulate`` in a process; its output lines, and its driver_config."""
-
-    def __init__(self, tmp_path: Path, *args: str, rate_hz: int = 500) -> None:
-        self.config = tmp_path / 'board.yaml'
-        self.log = tmp_path / 'emulate.log'
-        self.proc = subprocess.Popen(
-            PAM + ['emulate', *args, '--set', f'controller.rate_hz={rate_hz}', '--write-config',
-                   str(self.config), '--duration', '120'],
-            stdout=self.log.open('w'), stderr=subprocess.STDOUT)
-        deadline = time.monotonic() + 30
-        while not self.config.exists():
-            assert self.proc.poll() is None, self.log.read_text()
-            assert time.monotonic() < deadline, 'the emulator wrote no driver_config'
-            time.sleep(0.05)
-        # a loaded shared machine: the link may pause for tens of ms without being dead
-        text = self.config.read_text()
-        self.config.write_text(text.replace('link_timeout: 100 ms', 'link_timeout: 400 ms')
-                               .replace('board_watchdog: 100 ms', 'board_watchdog: 300 ms'))
-
-    def wait_for(self, text: str, timeout_s: float = 30.0) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if text in self.log.read_text():
-                return True
-            time.sleep(0.1)
-        return False
-
-    def close(self) -> None:
-        self.proc.terminate()
-        self.proc.wait(10)
 
 
 def hardware_interface(tmp_path: Path, config: Path, env) -> subprocess.Popen:

@@ -20,24 +20,14 @@ from pam_actuator.sim.experiment import run_scenario
 from pam_actuator.sim.scenarios import load_scenario
 from pam_actuator.tools.suite import default_params_files
 
-from helpers import PAM, group_alive, spin_until
+from helpers import PAM, group_alive, short_fig7, spin_until
 
 pytest.importorskip('rclpy')
 
 pytestmark = pytest.mark.process
 
 #: A short Fig. 7 (test_e2e_suite's, 2 s).
-PROFILE = """\
-name: robot_fig7
-duration_s: 2.0
-settle_s: 0.5
-torque: {type: sine, amplitude: 15, frequency_hz: 2.2}
-stiffness:
-  - {type: constant, value: 60}
-  - {type: sine, amplitude: 15, frequency_hz: 0.37}
-set:
-  twin.link_locked: true
-"""
+PROFILE = short_fig7('robot_fig7', 2.0, 0.5)
 SEEDS = {'hip': 1, 'knee': 2, 'ankle': 3}
 
 
