@@ -462,6 +462,10 @@ def test_setpoint_watchdog_latches_when_the_setpoints_stop_and_their_return_move
         assert not refused.success and 'no setpoint' in refused.message
         returned_at = obs.sample_time_s
         feed(0.2)
+        # the twin does not wait for this observer: under load it can still be writing samples
+        # older than the one the observer saw when the reset comes, so the latched writes are
+        # the ones logged before the reset was asked for
+        reset_wall = time.monotonic()
         _reenable(suite)                         # reset and enable: it moves again
         feed(0.3)
         assert obs.state == 'enabled', obs.last_error()
@@ -473,10 +477,10 @@ def test_setpoint_watchdog_latches_when_the_setpoints_stop_and_their_return_move
     w = suite.writes()
     # the valves were under pressure while fed; vented from the fault until the re-enable
     assert np.any(w[w[:, 0] < stopped_at, 1:3] > 5e4)
-    latched = w[(w[:, 0] > fault_at) & (w[:, 0] <= returned_at + 0.2)]
-    assert len(latched) > 100
+    latched = w[(w[:, 0] > fault_at) & (w[:, 3] < reset_wall)]
+    assert len(latched) > 100 and latched[-1, 0] > returned_at, (len(latched), returned_at)
     np.testing.assert_array_equal(latched[:, 1:3], 0.0)
-    assert np.any(w[w[:, 0] > returned_at + 0.2, 1:3] > 5e4)
+    assert np.any(w[w[:, 3] > reset_wall, 1:3] > 5e4)
 
 
 #: Faults injected one after another into one running suite: (schedule entry, detection code).

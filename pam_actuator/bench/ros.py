@@ -377,18 +377,13 @@ def _run(groups: dict[str, list[tuple[str, list[str]]]], rates: dict[str, float]
                     result['hook'] = hook.finish(observer)
             finally:
                 observer.close()
-        hz = os.sysconf('SC_CLK_TCK')
         for ns in groups:
             res = analyse(observer.arrivals[ns]['a'], observer.arrivals[ns]['b'],
                           observer.ticks[ns], rates[ns], (t0, t1))
             res['hardware_states'] = sorted(set(observer.states[ns]))
             res.update(_lateness(late0[ns], late1[ns]))
-            res['cpu_percent'] = {}
-            for cns, c in children:
-                if cns == ns and ticks0[c.name] is not None and ticks1[c.name] is not None:
-                    short = c.name[len(ns.strip('/')) + 1:]
-                    used_s = (ticks1[c.name] - ticks0[c.name]) / hz
-                    res['cpu_percent'][short] = 100.0 * used_s / wall
+            res['cpu_percent'] = _cpu_percent(
+                ns, [c for cns, c in children if cns == ns], ticks0, ticks1, wall)
             result[ns] = res
         dead = [c for _, c in children if c.poll() is not None]
         if dead:
@@ -404,6 +399,19 @@ def _run(groups: dict[str, list[tuple[str, list[str]]]], rates: dict[str, float]
             result['errors'].append(f'children\'s logs kept in {log_dir}')
         else:
             shutil.rmtree(log_dir, ignore_errors=True)
+
+
+def _cpu_percent(ns: str, children: list, ticks0: dict, ticks1: dict,
+                 wall_s: float) -> dict[str, float]:
+    """Per child of namespace ``ns`` (by its name without the namespace), the CPU it used
+    between two readings of its clock ticks, in per cent of one core over ``wall_s``."""
+    hz = os.sysconf('SC_CLK_TCK')
+    out = {}
+    for c in children:
+        if ticks0[c.name] is not None and ticks1[c.name] is not None:
+            used_s = (ticks1[c.name] - ticks0[c.name]) / hz
+            out[c.name[len(ns.strip('/')) + 1:]] = 100.0 * used_s / wall_s
+    return out
 
 
 def _lateness(before, after) -> dict:

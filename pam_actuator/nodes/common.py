@@ -468,15 +468,7 @@ def run_nodes(prog: str, factory: Callable[..., list], argv: list[str] | None = 
     bus = None
     executor = None
     try:
-        if local:
-            from .local import LocalBus
-
-            bus = LocalBus()
-            with bus.collecting():
-                nodes.extend(factory(args))
-            bus.link()
-        else:
-            nodes.extend(factory(args))
+        bus = _build_nodes(factory, args, local, nodes)
         first = nodes[0]
         kind = (first.get_parameter('executor').value if first.has_parameter('executor')
                 else 'single')
@@ -497,24 +489,48 @@ def run_nodes(prog: str, factory: Callable[..., list], argv: list[str] | None = 
             raise
         code = 0
     finally:
-        for node in reversed(nodes):
-            close = getattr(node, 'close', None)
-            if close is not None:
-                close()
-        if executor is not None:
-            _detach(executor)
-        for node in reversed(nodes):
-            node.destroy_node()
-        try:
-            rclpy.try_shutdown()
-        except RuntimeError as e:
-            # rclpy's signal handler can shut the context down between try_shutdown's check
-            # and its call ("rcl_shutdown already called"): the process is ending either way
-            if 'already called' not in str(e):
-                raise
-        # the middleware's participant, now, while faulthandler still reports (see end_process)
-        rclpy.get_default_context().destroy()
+        _close_nodes(nodes, executor)
     return code
+
+
+def _build_nodes(factory: Callable[..., list], args: list[str], local: bool,
+                 nodes: list):
+    """Append ``factory(args)``'s nodes to ``nodes`` (so that the caller closes every node
+    made before a failure) and return the in-process bus that links them, or None."""
+    if not local:
+        nodes.extend(factory(args))
+        return None
+    from .local import LocalBus
+
+    bus = LocalBus()
+    with bus.collecting():
+        nodes.extend(factory(args))
+    bus.link()
+    return bus
+
+
+def _close_nodes(nodes: list, executor) -> None:
+    """Close the nodes in reverse order (the hardware interface's safe command last), take
+    them off the executor, destroy them and shut rclpy down."""
+    import rclpy
+
+    for node in reversed(nodes):
+        close = getattr(node, 'close', None)
+        if close is not None:
+            close()
+    if executor is not None:
+        _detach(executor)
+    for node in reversed(nodes):
+        node.destroy_node()
+    try:
+        rclpy.try_shutdown()
+    except RuntimeError as e:
+        # rclpy's signal handler can shut the context down between try_shutdown's check
+        # and its call ("rcl_shutdown already called"): the process is ending either way
+        if 'already called' not in str(e):
+            raise
+    # the middleware's participant, now, while faulthandler still reports (see end_process)
+    rclpy.get_default_context().destroy()
 
 
 def end_process(code: int) -> NoReturn:
