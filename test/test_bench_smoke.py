@@ -143,7 +143,7 @@ def test_latency_phase_runs_the_suite_and_the_floor(tmp_path):
         assert value is None or (isinstance(value, float) and math.isfinite(value)
                                  and value > 0), (key, value)
     assert isinstance(res['side_by_side_samples'], int)
-    assert res['latency_rounds'] == 2                   # A B C A B C: each alone, in turn
+    assert res['latency_rounds'] == 1                   # --quick: A B C, each alone, once
     latencies = [res[k] for k in ('loop_latency_p50_us', 'transport_floor_p50_us',
                                   'composed_loop_latency_p50_us')]
     assert any(isinstance(v, float) and v > 0 for v in latencies), latencies

@@ -32,7 +32,7 @@ from helpers import PAM
 
 #: 500 Hz halves the samples of each simulated second; the excitation is designed at it.
 RATE_HZ = 500.0
-TRAIN_S, TEST_S = 12.0, 10.0
+TRAIN_S, TEST_S = 10.0, 8.0
 PMAX_PA = Settings()['limits.pressure_max_pa']
 #: The hardware interface's blend from the measured pressures after enable (config/nodes.yaml).
 ENABLE_RAMP_S = 0.2

@@ -4,7 +4,7 @@
 The nodes run in-process in a private context (the hardware interface in lockstep on the twin,
 so that a cleanup's ramp needs no wall time).  Each example is handed to the service's
 callback as the executor hands a request to it (``srv.callback(request, Response())``), so
-that 5000 examples per service take seconds, not the minutes of as many round trips through
+that thousands of examples per service take seconds, not the minutes of as many round trips through
 the middleware; the calls that used to end a process (``~/change_state`` with id 1 and an
 empty label while active, id 99) also go through an executor and the middleware.  After
 each example the node answers ``~/get_state``, and the hardware interface's every write is
@@ -23,7 +23,9 @@ pytest.importorskip('rclpy')
 
 pytestmark = pytest.mark.ros
 
-EXAMPLES = 5000
+#: Ten times the profile's examples (test/conftest.py): 1500 in CI, 30 000 with
+#: HYPOTHESIS_PROFILE=thorough.
+EXAMPLES = 10 * settings.default.max_examples
 FUZZ = settings(max_examples=EXAMPLES, deadline=None, derandomize=True, database=None,
                 suppress_health_check=list(HealthCheck))
 

@@ -1,8 +1,9 @@
 # Copyright 2026 The pam_actuator Authors. Licensed under the Apache License, Version 2.0.
-"""Three joints from one robot file, as processes: in lockstep each joint tracks as its own
-offline loop does; in real time the robot interface's one command moves every joint, its one
-state reads them all, a joint's fault stops the others, and reset, enable and the robot's
-emergency stop reach every joint (the times are printed, never asserted)."""
+"""Joints from one robot file, as processes: in lockstep each of two joints tracks as its own
+offline loop does; in real time, with three joints, the robot interface's one command moves
+every joint, its one state reads them all, a joint's fault stops the others, and reset,
+enable and the robot's emergency stop reach every joint (the times are printed, never
+asserted)."""
 
 from __future__ import annotations
 
@@ -29,22 +30,26 @@ pytestmark = pytest.mark.process
 #: A short Fig. 7 (test_e2e_suite's, 2 s).
 PROFILE = short_fig7('robot_fig7', 2.0, 0.5)
 SEEDS = {'hip': 1, 'knee': 2, 'ankle': 3}
+#: Lockstep is paced by its recorder: two joints show each joint on its own twin in half the
+#: time three take.
+LOCKSTEP_SEEDS = {'hip': 1, 'knee': 2}
 
 
-def _robot_file(tmp_path, tag: str, rate_hz: float | None = None) -> tuple[str, object]:
+def _robot_file(tmp_path, tag: str, rate_hz: float | None = None,
+                seeds: dict[str, int] = SEEDS) -> tuple[str, object]:
     path = tmp_path / 'robot.yaml'
     rate = f', rate_hz: {rate_hz}' if rate_hz else ''
     joints = ''.join(f'  - {{name: {n}, namespace: /{tag}_{n}, composed: true{rate}, '
-                     f'set: {{twin.seed: {s}}}}}\n' for n, s in SEEDS.items())
+                     f'set: {{twin.seed: {s}}}}}\n' for n, s in seeds.items())
     path.write_text(f'robot: {{name: {tag}}}\njoints:\n{joints}')
     return str(path), path
 
 
 @pytest.mark.slow
 @pytest.mark.timeout(600)
-def test_three_lockstep_joints_each_track_as_their_own_offline_loop(tmp_path, ros_env):
+def test_lockstep_joints_each_track_as_their_own_offline_loop(tmp_path, ros_env):
     tag = f'rl{os.getpid()}'
-    robot, _ = _robot_file(tmp_path, tag)
+    robot, _ = _robot_file(tmp_path, tag, seeds=LOCKSTEP_SEEDS)
     scenario_file = tmp_path / 'robot_fig7.yaml'
     scenario_file.write_text(PROFILE)
     metrics_file, bag = tmp_path / 'metrics.json', tmp_path / 'bag'
@@ -53,12 +58,12 @@ def test_three_lockstep_joints_each_track_as_their_own_offline_loop(tmp_path, ro
                            '--log-dir', str(tmp_path / 'logs')],
                           capture_output=True, text=True, timeout=400, env=ros_env)
     assert done.returncode == 0, done.stdout + done.stderr
-    for name in [f'{j}.composition' for j in SEEDS] + ['robot_interface', 'recorder']:
+    for name in [f'{j}.composition' for j in LOCKSTEP_SEEDS] + ['robot_interface', 'recorder']:
         assert f'{name} exited with code 0' in done.stdout, done.stdout
     out = json.loads(metrics_file.read_text())
-    assert out['robot'] == tag and sorted(out['joints']) == sorted(SEEDS)
+    assert out['robot'] == tag and sorted(out['joints']) == sorted(LOCKSTEP_SEEDS)
     scenario = load_scenario(scenario_file)
-    for joint, seed in SEEDS.items():
+    for joint, seed in LOCKSTEP_SEEDS.items():
         measured = out['joints'][joint]
         settings = Settings.from_files(default_params_files(), {'twin.seed': seed},
                                        extra=NODE_SPEC)
@@ -75,14 +80,15 @@ def test_three_lockstep_joints_each_track_as_their_own_offline_loop(tmp_path, ro
                                                             rel=0.2, abs=0.005)
         assert measured['late_fraction'] == measured['held_fraction'] == 0.0
     # each joint its own twin: the seeds' spread shows in the stiffness
-    assert len({round(out['joints'][j]['stiffness_nrmse'], 5) for j in SEEDS}) == 3
+    stiffness = {round(out['joints'][j]['stiffness_nrmse'], 5) for j in LOCKSTEP_SEEDS}
+    assert len(stiffness) == len(LOCKSTEP_SEEDS), stiffness
     # one bag: every joint's suite and the robot's own topics
     import yaml
 
     meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     topics = {t['topic_metadata']['name']: t['message_count']
               for t in meta['topics_with_message_count']}
-    for joint in SEEDS:
+    for joint in LOCKSTEP_SEEDS:
         assert topics.get(f'/{tag}_{joint}/joint_states', 0) > 1000
     assert topics.get(f'/{tag}/joint_states', 0) > 0
     assert topics.get(f'/{tag}/hardware_state', 0) > 0

@@ -87,12 +87,14 @@ TARGETS = (
 
 #: Durations (s) of the full run and of --quick.
 DURATIONS = {
-    False: {'steps': 5000, 'offline_s': 12.0, 'latency_s': 10.0, 'deadline_s': 30.0,
+    False: {'steps': 5000, 'offline_s': 12.0, 'latency_s': 10.0, 'latency_rounds': 2,
+            'deadline_s': 30.0,
             'pacing_s': 20.0, 'pacing_rounds': 2, 'joints_s': 10.0, 'joints_limit': 4,
             'identify_s': 60.0,
             'identify_repeat': 3, 'ioboard_s': 10.0, 'robot_s': 10.0, 'robot_limit': 4,
             'crosshost_s': 20.0},
-    True: {'steps': 300, 'offline_s': 1.0, 'latency_s': 1.0, 'deadline_s': 1.0,
+    True: {'steps': 300, 'offline_s': 1.0, 'latency_s': 1.0, 'latency_rounds': 1,
+           'deadline_s': 1.0,
            'pacing_s': 1.0, 'pacing_rounds': 1, 'joints_s': 1.0, 'joints_limit': 1,
            'identify_s': 5.0,
            'identify_repeat': 1, 'ioboard_s': 2.0, 'robot_s': 1.0, 'robot_limit': 1,
@@ -171,9 +173,9 @@ def run_phases(phases: tuple[str, ...], quick: bool, priority: int = 0,
 def _ros_phases(out: dict, ros, phases: list[str], d: dict, priority: int) -> None:
     fifo = f', SCHED_FIFO {priority}' if priority else ''
     if 'latency' in phases:
-        _phase('latency', f'suite, bare relay and composition each alone in turn, twice, 1 kHz, '
-               f'{d["latency_s"]:g} s each')
-        _merge(out, 'latency', ros.interleaved(d['latency_s']))
+        _phase('latency', f'suite, bare relay and composition each alone in turn, '
+               f'{d["latency_rounds"]} time(s), 1 kHz, {d["latency_s"]:g} s each')
+        _merge(out, 'latency', ros.interleaved(d['latency_s'], rounds=d['latency_rounds']))
     if 'deadline' in phases:
         runs = [(f'one suite alone, {rate:g} Hz', dict(rate_hz=rate)) for rate in (500.0, 1000.0)]
         runs += [('one composition (bringup --composed) alone, 1 kHz', dict(composed=True)),
