@@ -336,6 +336,43 @@ def _toward(start: tuple[float, float], target: tuple[float, float],
     return (start[0] + w * (target[0] - start[0]), start[1] + w * (target[1] - start[1]))
 
 
+class _Monitor:
+    """The torque and pressure monitor (see the module docs): counts the finite samples in a
+    row beyond a limit, and names the fault when the count reaches ``monitor_periods``."""
+
+    __slots__ = ('_torque_nm', 'beyond')
+
+    def __init__(self, torque_nm: Callable[[Measurement], float] | None) -> None:
+        self._torque_nm = torque_nm
+        #: samples in a row beyond a monitor limit
+        self.beyond = 0
+
+    def check(self, m: Measurement, stamp_ns: int, config: SupervisorConfig) -> str:
+        """One finite sample taken at ``stamp_ns`` (ns), on the limits of ``config``: the
+        fault reason when it is the ``monitor_periods``-th in a row beyond a limit, else ''
+        (also when the monitor is off, ``monitor_periods`` 0)."""
+        c = config
+        if c.monitor_periods <= 0:
+            return ''
+        p_limit = c.pressure_max_pa + c.monitor_pressure_margin_pa
+        t_limit = c.torque_max_nm + c.monitor_torque_margin_nm
+        torque = self._torque_nm(m) if self._torque_nm is not None else 0.0
+        over = []
+        if abs(torque) > t_limit:
+            over.append(f'torque {torque:.4g} N m beyond +-{t_limit:g}')
+        for name, p in (('a', m.pressure_a_pa), ('b', m.pressure_b_pa)):
+            if p > p_limit:
+                over.append(f'pressure {name} {p:.4g} Pa above {p_limit:g}')
+        if not over:
+            self.beyond = 0
+            return ''
+        self.beyond += 1
+        if self.beyond != c.monitor_periods:
+            return ''
+        return (f'monitor: {", ".join(over)} for {self.beyond} samples '
+                f'(at {stamp_ns * 1e-9:.6f} s)')
+
+
 class Supervisor:
     """The hardware interface's latch, watchdog, safe states and valve-write choke point.
 
@@ -362,9 +399,7 @@ class Supervisor:
                  torque_nm: Callable[[Measurement], float] | None = None) -> None:
         self._config = config
         self._detector = detector
-        self._torque_nm = torque_nm
-        #: samples in a row beyond a monitor limit
-        self._beyond = 0
+        self._monitor = _Monitor(torque_nm)
         #: per muscle, what else publishes its commands ('' : only the paired source)
         self._foreign = ['', '']
         self._notify = on_transition
@@ -650,7 +685,11 @@ class Supervisor:
             if self._state != FAULT:
                 self._enter_safe(FAULT, f'sensor: non-finite reading {tuple(measurement)}')
         else:
-            self._monitor(measurement, stamp_ns)
+            trip = self._monitor.check(measurement, stamp_ns, self._config)
+            if trip:
+                self._counts['monitor'] += 1
+                if self._state != FAULT:
+                    self._enter_safe(FAULT, trip)
         self._stamp_ns = stamp_ns
         self._time_ns = stamp_ns if self._time_ns is None else max(self._time_ns, stamp_ns)
         self._index += 1
@@ -701,30 +740,6 @@ class Supervisor:
             self._counts['setpoint_watchdog'] += 1
             self._enter_safe(FAULT, f'no setpoint for {gap_ns * 1e-9:.3g} s: the commander or '
                                     f'its link is gone (setpoint_watchdog_s {limit_s:g} s)')
-
-    def _monitor(self, m: Measurement, stamp_ns: int) -> None:
-        """The torque and pressure monitor on a finite sample (see the module docs)."""
-        c = self._config
-        if c.monitor_periods <= 0:
-            return
-        p_limit = c.pressure_max_pa + c.monitor_pressure_margin_pa
-        t_limit = c.torque_max_nm + c.monitor_torque_margin_nm
-        torque = self._torque_nm(m) if self._torque_nm is not None else 0.0
-        over = []
-        if abs(torque) > t_limit:
-            over.append(f'torque {torque:.4g} N m beyond +-{t_limit:g}')
-        for name, p in (('a', m.pressure_a_pa), ('b', m.pressure_b_pa)):
-            if p > p_limit:
-                over.append(f'pressure {name} {p:.4g} Pa above {p_limit:g}')
-        if not over:
-            self._beyond = 0
-            return
-        self._beyond += 1
-        if self._beyond == c.monitor_periods:
-            self._counts['monitor'] += 1
-            if self._state != FAULT:
-                self._enter_safe(FAULT, f'monitor: {", ".join(over)} for {self._beyond} '
-                                        f'samples (at {stamp_ns * 1e-9:.6f} s)')
 
     def _set_state(self, state: str, reason: str = '') -> None:
         was, self._state = self._state, state
