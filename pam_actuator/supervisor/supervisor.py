@@ -373,6 +373,44 @@ class _Monitor:
                 f'(at {stamp_ns * 1e-9:.6f} s)')
 
 
+class _SetpointWatchdog:
+    """The setpoint watchdog's clock (see the module docs): the newest setpoint arrival and
+    the time it restarted from (``enable``, a new ``setpoint_watchdog_s``), ns on the
+    samples' time base."""
+
+    __slots__ = ('newest_ns', 'since_ns')
+
+    def __init__(self) -> None:
+        #: the newest setpoint arrival, ns; None: none yet
+        self.newest_ns: int | None = None
+        #: the watchdog counts from here when no setpoint came since, ns
+        self.since_ns = 0
+
+    def arrived(self, arrival_ns: int) -> None:
+        """A setpoint message arrived at ``arrival_ns`` (ns)."""
+        if self.newest_ns is None or arrival_ns > self.newest_ns:
+            self.newest_ns = arrival_ns
+
+    def expired(self, now_ns: int, limit_s: float) -> str:
+        """The fault reason when no setpoint came since the restart, or none for longer than
+        ``limit_s`` (s), at ``now_ns`` (ns); else ''."""
+        since = self.since_ns
+        if self.newest_ns is not None and self.newest_ns > since:
+            since = self.newest_ns
+        # in ns: a gap of exactly limit_s is alive, whatever the float rounding
+        gap_ns = now_ns - since
+        if gap_ns <= int(round(limit_s * 1e9)):
+            return ''
+        return (f'no setpoint for {gap_ns * 1e-9:.3g} s: the commander or its link is gone '
+                f'(setpoint_watchdog_s {limit_s:g} s)')
+
+    def age_s(self, now_ns: int | None) -> float | None:
+        """s from the newest arrival to ``now_ns`` (ns); None without either."""
+        if self.newest_ns is None or now_ns is None:
+            return None
+        return (now_ns - self.newest_ns) * 1e-9
+
+
 class Supervisor:
     """The hardware interface's latch, watchdog, safe states and valve-write choke point.
 
@@ -427,10 +465,8 @@ class Supervisor:
         self._safe_entry_ns = 0
         self._safe_from = (0.0, 0.0)
         self._enable_ns = 0
-        self._watch_from_ns = 0
         self._enable_from = (0.0, 0.0)
-        #: the newest setpoint arrival (ns, the samples' time base); None: none yet
-        self._setpoint_ns: int | None = None
+        self._setpoints = _SetpointWatchdog()
 
     # -- read-only state ------------------------------------------------------------------
     @property
@@ -443,7 +479,7 @@ class Supervisor:
     def config(self, config: SupervisorConfig) -> None:
         old, self._config = self._config, config
         if config.setpoint_watchdog_s != old.setpoint_watchdog_s:
-            self._watch_from_ns = self._stamp_ns or 0       # a new watchdog starts afresh
+            self._setpoints.since_ns = self._stamp_ns or 0  # a new watchdog starts afresh
         if config.safe_state != old.safe_state and self._state != ENABLED:
             self._enter_safe(self._state, self._reason)
 
@@ -480,8 +516,7 @@ class Supervisor:
         ms = tuple(None if c is None or self._stamp_ns is None
                    else (self._stamp_ns - c.stamp_ns) * 1e-6 for c in self._cmd)
         codes = () if self._detector is None else tuple(sorted(self._detector.codes))
-        setpoint_age = (None if self._setpoint_ns is None or self._stamp_ns is None
-                        else (self._stamp_ns - self._setpoint_ns) * 1e-9)
+        setpoint_age = self._setpoints.age_s(self._stamp_ns)
         return SupervisorStatus(self._state, self._reason, self._armed, self._safe_mode,
                                 self._ticks, self._index, tuple(self._cmd), ages, ms,
                                 dict(self._counts), self._written, codes,
@@ -527,7 +562,7 @@ class Supervisor:
         if self._detector is not None:
             self._detector.reset()
         self._enable_ns = self._stamp_ns or 0
-        self._watch_from_ns = self._enable_ns          # the setpoint watchdog starts afresh
+        self._setpoints.since_ns = self._enable_ns     # the setpoint watchdog starts afresh
         m = self._measurement
         self._enable_from = (_clamp((m.pressure_a_pa, m.pressure_b_pa),
                                     self._config.pressure_max_pa)
@@ -630,8 +665,7 @@ class Supervisor:
     def on_setpoint(self, arrival_ns: int) -> None:
         """A setpoint message (torque or stiffness, valid or not, from any publisher) arrived
         at ``arrival_ns``, in the samples' time base (ns): the setpoint watchdog's liveness."""
-        if self._setpoint_ns is None or arrival_ns > self._setpoint_ns:
-            self._setpoint_ns = arrival_ns
+        self._setpoints.arrived(arrival_ns)
 
     def tick(self) -> tuple[float, float]:
         """The valve command of this control period, (P_a, P_b) Pa: finite and within
@@ -653,7 +687,11 @@ class Supervisor:
                     [m for m, x in zip(MUSCLES, missing) if x], self._cmd, self._index,
                     self._stamp_ns, self._config))
             elif self._config.setpoint_watchdog_s > 0.0:
-                self._watch_setpoints()
+                gone = self._setpoints.expired(self._stamp_ns or 0,
+                                               self._config.setpoint_watchdog_s)
+                if gone:
+                    self._counts['setpoint_watchdog'] += 1
+                    self._enter_safe(FAULT, gone)
         self._new = [False, False]
         if self._state == ENABLED and not self._armed:
             self._enter_safe(DISABLED, 'not active')            # cannot be; never move unarmed
@@ -727,20 +765,6 @@ class Supervisor:
         return out
 
     # -- rules ----------------------------------------------------------------------------
-    def _watch_setpoints(self) -> None:
-        """Enabled: no setpoint since enable, or none for longer than ``setpoint_watchdog_s``
-        (at the newest sample), is the fault."""
-        since = self._watch_from_ns
-        if self._setpoint_ns is not None and self._setpoint_ns > since:
-            since = self._setpoint_ns
-        limit_s = self._config.setpoint_watchdog_s
-        # in ns: a gap of exactly setpoint_watchdog_s is alive, whatever the float rounding
-        gap_ns = (self._stamp_ns or 0) - since
-        if gap_ns > int(round(limit_s * 1e9)):
-            self._counts['setpoint_watchdog'] += 1
-            self._enter_safe(FAULT, f'no setpoint for {gap_ns * 1e-9:.3g} s: the commander or '
-                                    f'its link is gone (setpoint_watchdog_s {limit_s:g} s)')
-
     def _set_state(self, state: str, reason: str = '') -> None:
         was, self._state = self._state, state
         if was != state and self._notify is not None:
