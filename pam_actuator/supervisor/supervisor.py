@@ -411,6 +411,67 @@ class _SetpointWatchdog:
         return (now_ns - self.newest_ns) * 1e-9
 
 
+class _CommandBook:
+    """The force controllers' commands, per muscle (a, b): the newest accepted one, whether
+    one came since the last period, and what else publishes the muscle's commands; and the
+    recent samples' numbers by stamp, so that a command names the sample it answers."""
+
+    __slots__ = ('commands', 'new', 'foreign', '_index_of')
+
+    def __init__(self) -> None:
+        #: per muscle, the newest accepted command
+        self.commands: list[Command | None] = [None, None]
+        #: per muscle, a command came since the last period
+        self.new = [False, False]
+        #: per muscle, what else publishes its commands ('' : only the paired source)
+        self.foreign = ['', '']
+        #: sample stamp (ns) -> its number (1, 2, ...): a command's age is counted in samples
+        self._index_of: OrderedDict[int, int] = OrderedDict()
+
+    def numbered(self, stamp_ns: int, index: int) -> None:
+        """The sample stamped ``stamp_ns`` (ns) is number ``index``: commands may answer it
+        while it is among the newest ``_STAMPS_KEPT``."""
+        self._index_of[stamp_ns] = index
+        if len(self._index_of) > _STAMPS_KEPT:
+            self._index_of.popitem(last=False)
+
+    def offer(self, i: int, stamp_ns: int, pressure_pa: float, pmax_pa: float) -> Verdict:
+        """Muscle ``i``'s (0: a, 1: b) command of ``pressure_pa`` (Pa) answering the sample
+        stamped ``stamp_ns`` (ns): kept as the newest unless foreign, non-finite, outside
+        [0, ``pmax_pa``], answering no recent sample or overtaken (counting is the caller's)."""
+        if self.foreign[i]:
+            return Verdict.FOREIGN
+        if not (math.isfinite(pressure_pa) and 0.0 <= pressure_pa <= pmax_pa * (1 + 1e-12)):
+            return Verdict.OUT_OF_RANGE
+        index = self._index_of.get(stamp_ns)
+        if index is None:
+            return Verdict.UNKNOWN_SAMPLE
+        old = self.commands[i]
+        if old is not None and index < old.sample_index:
+            return Verdict.OVERTAKEN
+        self.commands[i] = Command(stamp_ns, pressure_pa, index)
+        self.new[i] = True
+        return Verdict.ACCEPTED
+
+    def fresh(self, newest_ns: int | None, timeout_s: float) -> tuple[bool, bool]:
+        """Per muscle, its newest command answers a sample within ``timeout_s`` (s) of the
+        newest one, stamped ``newest_ns`` (ns)."""
+        # in ns: an age of exactly timeout_s is fresh, whatever the float rounding
+        limit_ns = int(round(timeout_s * 1e9))
+        a, b = self.commands
+        return (a is not None and newest_ns - a.stamp_ns <= limit_ns,
+                b is not None and newest_ns - b.stamp_ns <= limit_ns)
+
+    def answered(self, stamp_ns: int | None) -> bool:
+        """Both newest commands answer the sample stamped ``stamp_ns`` (ns)."""
+        return stamp_ns is not None and all(c is not None and c.stamp_ns == stamp_ns
+                                            for c in self.commands)
+
+    def pressures(self) -> tuple[float, float]:
+        """The newest commands' pressures (P_a, P_b), Pa (both must have come)."""
+        return self.commands[0].pressure_pa, self.commands[1].pressure_pa
+
+
 class Supervisor:
     """The hardware interface's latch, watchdog, safe states and valve-write choke point.
 
@@ -438,8 +499,6 @@ class Supervisor:
         self._config = config
         self._detector = detector
         self._monitor = _Monitor(torque_nm)
-        #: per muscle, what else publishes its commands ('' : only the paired source)
-        self._foreign = ['', '']
         self._notify = on_transition
         self._state = FAULT if fault_reason else DISABLED
         self._reason = fault_reason
@@ -448,12 +507,7 @@ class Supervisor:
         self._counts = dict.fromkeys(COUNTERS, 0)
         self._ticks = 0
         self._lateness = _LatenessCounter()
-        #: per muscle, a command came since the last tick
-        self._new = [False, False]
-        #: per muscle, the newest accepted command
-        self._cmd: list[Command | None] = [None, None]
-        #: sample stamp -> its number (1, 2, ...): a command's age is counted in samples
-        self._stamp_index: OrderedDict[int, int] = OrderedDict()
+        self._book = _CommandBook()
         self._index = 0
         self._stamp_ns: int | None = None
         #: the loop's newest time, ns: the newest sample's stamp, or a later failed read of a
@@ -507,18 +561,18 @@ class Supervisor:
 
     def answered(self) -> bool:
         """Both newest commands answer the newest sample (lockstep steps on that)."""
-        s = self._stamp_ns
-        return s is not None and all(c is not None and c.stamp_ns == s for c in self._cmd)
+        return self._book.answered(self._stamp_ns)
 
     def status(self) -> SupervisorStatus:
         """Everything diagnostics reports, at once."""
-        ages = tuple(None if c is None else self._index - c.sample_index for c in self._cmd)
+        commands = self._book.commands
+        ages = tuple(None if c is None else self._index - c.sample_index for c in commands)
         ms = tuple(None if c is None or self._stamp_ns is None
-                   else (self._stamp_ns - c.stamp_ns) * 1e-6 for c in self._cmd)
+                   else (self._stamp_ns - c.stamp_ns) * 1e-6 for c in commands)
         codes = () if self._detector is None else tuple(sorted(self._detector.codes))
         setpoint_age = self._setpoints.age_s(self._stamp_ns)
         return SupervisorStatus(self._state, self._reason, self._armed, self._safe_mode,
-                                self._ticks, self._index, tuple(self._cmd), ages, ms,
+                                self._ticks, self._index, tuple(commands), ages, ms,
                                 dict(self._counts), self._written, codes,
                                 self._lateness.frozen(), setpoint_age)
 
@@ -552,10 +606,11 @@ class Supervisor:
             return True, 'already enabled'
         if not self._armed:
             return False, 'not armed: activate the hardware interface first'
-        foreign = [f'muscle {m}: {why}' for m, why in zip(MUSCLES, self._foreign) if why]
+        foreign = [f'muscle {m}: {why}' for m, why in zip(MUSCLES, self._book.foreign) if why]
         if foreign:
             return False, 'foreign command source (' + '; '.join(foreign) + ')'
-        stale = [m for m in MUSCLES if not self._fresh(m)]
+        fresh = self._book.fresh(self._stamp_ns, self._config.command_timeout_s)
+        stale = [m for m, f in zip(MUSCLES, fresh) if not f]
         if stale:
             return False, ('no fresh pressure command from the force controller of muscle '
                            + ' and '.join(stale) + ': is it running and active?')
@@ -628,24 +683,13 @@ class Supervisor:
         """A force controller's pressure command (Pa) for muscle ``a`` or ``b``, stamped with
         the sample it answers (ns); refused unless finite, within [0, pressure_max_pa] and
         answering one of the recent samples."""
-        i = MUSCLES.index(muscle)
-        if self._foreign[i]:
+        verdict = self._book.offer(MUSCLES.index(muscle), stamp_ns, pressure_pa,
+                                   self._config.pressure_max_pa)
+        if verdict is Verdict.FOREIGN:
             self._counts[f'foreign_{muscle}'] += 1
-            return Verdict.FOREIGN
-        pmax = self._config.pressure_max_pa
-        if not (math.isfinite(pressure_pa) and 0.0 <= pressure_pa <= pmax * (1 + 1e-12)):
+        elif verdict is Verdict.OUT_OF_RANGE or verdict is Verdict.UNKNOWN_SAMPLE:
             self._counts[f'command_{muscle}'] += 1
-            return Verdict.OUT_OF_RANGE
-        index = self._stamp_index.get(stamp_ns)
-        if index is None:
-            self._counts[f'command_{muscle}'] += 1
-            return Verdict.UNKNOWN_SAMPLE
-        old = self._cmd[i]
-        if old is not None and index < old.sample_index:
-            return Verdict.OVERTAKEN
-        self._cmd[i] = Command(stamp_ns, pressure_pa, index)
-        self._new[i] = True
-        return Verdict.ACCEPTED
+        return verdict
 
     def command_source(self, muscle: str, foreign: str) -> None:
         """Who publishes muscle ``a``'s or ``b``'s commands, as the shell finds each period:
@@ -656,9 +700,9 @@ class Supervisor:
         accepted since the last period are not written: the safe state is).
         """
         i = MUSCLES.index(muscle)
-        if foreign and not self._foreign[i]:
+        if foreign and not self._book.foreign[i]:
             self._counts[f'foreign_{muscle}'] += 1
-        self._foreign[i] = foreign
+        self._book.foreign[i] = foreign
         if foreign and self._state == ENABLED:
             self._enter_safe(FAULT, f'foreign command source for muscle {muscle}: {foreign}')
 
@@ -672,19 +716,21 @@ class Supervisor:
         [0, pressure_max_pa] whatever came in.  Enabled: the newest commands (blended in after
         enable), unless one is stale (a fault); otherwise the safe state."""
         self._ticks += 1
-        if self._enable_pending and self._fresh('a') and self._fresh('b'):
+        book = self._book
+        timeout_s = self._config.command_timeout_s
+        if self._enable_pending and all(book.fresh(self._stamp_ns, timeout_s)):
             self.enable()
         if self._state == ENABLED:
             # how this period's commands came; a missing one is the fault
-            missing = tuple(not self._fresh(m) for m in MUSCLES)
-            late = tuple(self._new[i] and not missing[i] and c.stamp_ns != self._stamp_ns
-                         for i, c in enumerate(self._cmd))
-            held = tuple(not self._new[i] and not missing[i] for i in range(2))
-            gap_ms = max((self._stamp_ns - c.stamp_ns) * 1e-6 for c in self._cmd)
+            missing = tuple(not f for f in book.fresh(self._stamp_ns, timeout_s))
+            late = tuple(book.new[i] and not missing[i] and c.stamp_ns != self._stamp_ns
+                         for i, c in enumerate(book.commands))
+            held = tuple(not book.new[i] and not missing[i] for i in range(2))
+            gap_ms = max((self._stamp_ns - c.stamp_ns) * 1e-6 for c in book.commands)
             self._lateness.count(late, held, missing, gap_ms)
             if any(missing):
                 self._enter_safe(FAULT, _timeout_text(
-                    [m for m, x in zip(MUSCLES, missing) if x], self._cmd, self._index,
+                    [m for m, x in zip(MUSCLES, missing) if x], book.commands, self._index,
                     self._stamp_ns, self._config))
             elif self._config.setpoint_watchdog_s > 0.0:
                 gone = self._setpoints.expired(self._stamp_ns or 0,
@@ -692,7 +738,7 @@ class Supervisor:
                 if gone:
                     self._counts['setpoint_watchdog'] += 1
                     self._enter_safe(FAULT, gone)
-        self._new = [False, False]
+        book.new = [False, False]
         if self._state == ENABLED and not self._armed:
             self._enter_safe(DISABLED, 'not active')            # cannot be; never move unarmed
         pa, pb = self._enabled_command() if self._state == ENABLED else self._safe_command()
@@ -731,9 +777,7 @@ class Supervisor:
         self._stamp_ns = stamp_ns
         self._time_ns = stamp_ns if self._time_ns is None else max(self._time_ns, stamp_ns)
         self._index += 1
-        self._stamp_index[stamp_ns] = self._index
-        if len(self._stamp_index) > _STAMPS_KEPT:
-            self._stamp_index.popitem(last=False)
+        self._book.numbered(stamp_ns, self._index)
         self._measurement = measurement
         return stamp_ns
 
@@ -781,17 +825,9 @@ class Supervisor:
                            if self._safe_mode == 'hold' and m is not None else self._written)
         self._set_state(state, reason)
 
-    def _fresh(self, muscle: str) -> bool:
-        """Muscle's newest command answers a sample within ``command_timeout_s`` of the
-        newest."""
-        c = self._cmd[MUSCLES.index(muscle)]
-        # in ns: an age of exactly command_timeout_s is fresh, whatever the float rounding
-        return (c is not None and self._stamp_ns - c.stamp_ns
-                <= int(round(self._config.command_timeout_s * 1e9)))
-
     def _enabled_command(self) -> tuple[float, float]:
         """The newest commands, blended in from the measured pressures after enable."""
-        pa, pb = self._cmd[0].pressure_pa, self._cmd[1].pressure_pa
+        pa, pb = self._book.pressures()
         ramp = self._config.enable_ramp_s
         if ramp > 0.0:
             w = ((self._stamp_ns or 0) - self._enable_ns) * 1e-9 / ramp
