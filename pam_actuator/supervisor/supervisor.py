@@ -307,15 +307,6 @@ def _clamp(p: tuple[float, float], pmax: float) -> tuple[float, float]:
             min(max(p[1], 0.0), pmax) if math.isfinite(p[1]) else 0.0)
 
 
-def _safe_target(mode: str, start: tuple[float, float],
-                 config: SupervisorConfig) -> tuple[float, float]:
-    """Where the safe state ends: ``start`` (hold), 0 Pa (vent) or the cocontraction."""
-    if mode == 'hold':
-        return start
-    p = 0.0 if mode == 'vent' else config.safe_cocontract_pa
-    return p, p
-
-
 def _timeout_text(late: list[str], commands, index: int, stamp_ns: int,
                   config: SupervisorConfig) -> str:
     """The fault reason of a command timeout, naming each late muscle and its age."""
@@ -334,6 +325,57 @@ def _toward(start: tuple[float, float], target: tuple[float, float],
             w: float) -> tuple[float, float]:
     """``start + w (target - start)`` per muscle (w in [0, 1])."""
     return (start[0] + w * (target[0] - start[0]), start[1] + w * (target[1] - start[1]))
+
+
+def _blend(start: tuple[float, float], target: tuple[float, float], elapsed_ns: int,
+           ramp_s: float) -> tuple[float, float]:
+    """``target`` (Pa), blended in from ``start`` (Pa) over ``ramp_s`` (s), ``elapsed_ns``
+    (ns) after the blend began: the enable ramp."""
+    if ramp_s > 0.0:
+        w = elapsed_ns * 1e-9 / ramp_s
+        if w < 1.0:
+            return _toward(start, target, max(w, 0.0))
+    return target
+
+
+class _SafeState:
+    """The safe state entered last: its mode (``safe_state`` on entry), the time of entry
+    (ns) and where it starts (Pa): the command written last, or in ``hold`` the pressures
+    measured on entry."""
+
+    __slots__ = ('mode', 'entry_ns', 'start')
+
+    def __init__(self, mode: str) -> None:
+        self.mode = mode
+        self.entry_ns = 0
+        self.start = (0.0, 0.0)
+
+    def enter(self, config: SupervisorConfig, at_ns: int, measured: Measurement | None,
+              written: tuple[float, float]) -> None:
+        """Enter ``config.safe_state`` at ``at_ns`` (ns), from ``written`` (Pa) or, in
+        ``hold``, from the ``measured`` pressures when there is a sample."""
+        self.mode = config.safe_state
+        self.entry_ns = at_ns
+        m = measured
+        self.start = (_clamp((m.pressure_a_pa, m.pressure_b_pa), config.pressure_max_pa)
+                      if self.mode == 'hold' and m is not None else written)
+
+    def target(self, config: SupervisorConfig) -> tuple[float, float]:
+        """Where the safe state ends, Pa: the start (hold), 0 (vent) or the cocontraction."""
+        if self.mode == 'hold':
+            return self.start
+        p = 0.0 if self.mode == 'vent' else config.safe_cocontract_pa
+        return p, p
+
+    def command(self, at_ns: int, config: SupervisorConfig) -> tuple[float, float]:
+        """The safe command at ``at_ns`` (ns), Pa: ramped from the start to the target over
+        ``config.safe_ramp_s`` (s) from the entry (held in ``hold``)."""
+        if self.mode == 'hold':
+            return self.start
+        ramp = config.safe_ramp_s
+        t = at_ns - self.entry_ns
+        w = 1.0 if ramp <= 0.0 else min(max(t * 1e-9 / ramp, 0.0), 1.0)
+        return _toward(self.start, self.target(config), w)
 
 
 class _Monitor:
@@ -515,9 +557,7 @@ class Supervisor:
         self._time_ns: int | None = None
         self._measurement: Measurement | None = None
         self._written = (0.0, 0.0)
-        self._safe_mode = config.safe_state
-        self._safe_entry_ns = 0
-        self._safe_from = (0.0, 0.0)
+        self._safe = _SafeState(config.safe_state)
         self._enable_ns = 0
         self._enable_from = (0.0, 0.0)
         self._setpoints = _SetpointWatchdog()
@@ -571,7 +611,7 @@ class Supervisor:
                    else (self._stamp_ns - c.stamp_ns) * 1e-6 for c in commands)
         codes = () if self._detector is None else tuple(sorted(self._detector.codes))
         setpoint_age = self._setpoints.age_s(self._stamp_ns)
-        return SupervisorStatus(self._state, self._reason, self._armed, self._safe_mode,
+        return SupervisorStatus(self._state, self._reason, self._armed, self._safe.mode,
                                 self._ticks, self._index, tuple(commands), ages, ms,
                                 dict(self._counts), self._written, codes,
                                 self._lateness.frozen(), setpoint_age)
@@ -658,7 +698,8 @@ class Supervisor:
             self._counts['driver'] += 1
         if driver or self._state != FAULT:
             self._enter_safe(FAULT, reason)
-        self._written = _clamp(self._safe_command(), self._config.pressure_max_pa)
+        self._written = _clamp(self._safe.command(self._time_ns or 0, self._config),
+                               self._config.pressure_max_pa)
         return self._written
 
     def sensor_fault(self, reason: str, at_ns: int | None = None) -> tuple[float, float]:
@@ -675,7 +716,8 @@ class Supervisor:
             self._time_ns = at_ns if self._time_ns is None else max(self._time_ns, at_ns)
         if self._state != FAULT:
             self._enter_safe(FAULT, f'sensor fault: {reason}')
-        self._written = _clamp(self._safe_command(), self._config.pressure_max_pa)
+        self._written = _clamp(self._safe.command(self._time_ns or 0, self._config),
+                               self._config.pressure_max_pa)
         return self._written
 
     # -- the loop -------------------------------------------------------------------------
@@ -741,11 +783,15 @@ class Supervisor:
         book.new = [False, False]
         if self._state == ENABLED and not self._armed:
             self._enter_safe(DISABLED, 'not active')            # cannot be; never move unarmed
-        pa, pb = self._enabled_command() if self._state == ENABLED else self._safe_command()
+        if self._state == ENABLED:
+            pa, pb = _blend(self._enable_from, book.pressures(),
+                            (self._stamp_ns or 0) - self._enable_ns, self._config.enable_ramp_s)
+        else:
+            pa, pb = self._safe.command(self._time_ns or 0, self._config)
         # the choke point: nothing non-finite or out of range leaves the supervisor
         if not (math.isfinite(pa) and math.isfinite(pb)):
             self._enter_safe(FAULT, f'non-finite command ({pa!r}, {pb!r})')
-            pa, pb = self._safe_command()
+            pa, pb = self._safe.command(self._time_ns or 0, self._config)
         self._written = _clamp((pa, pb), self._config.pressure_max_pa)
         return self._written
 
@@ -795,15 +841,15 @@ class Supervisor:
         if self._state == ENABLED or (why != 'cleanup' and self._state != FAULT):
             self._enter_safe(DISABLED if why == 'cleanup' else FAULT,
                              '' if why == 'cleanup' else why)
-        ramp_s = 0.0 if self._safe_mode == 'hold' else self._config.safe_ramp_s
+        ramp_s = 0.0 if self._safe.mode == 'hold' else self._config.safe_ramp_s
         period_ns = int(round(self._config.period_s * 1e9))
         start = self._time_ns or 0
         pmax = self._config.pressure_max_pa
         out = []
         for k in range(int(math.ceil(ramp_s / self._config.period_s))):
             t_ns = start + (k + 1) * period_ns
-            out.append(SafeWrite(t_ns, *_clamp(self._safe_command(t_ns), pmax)))
-        final = _clamp(_safe_target(self._safe_mode, self._safe_from, self._config), pmax)
+            out.append(SafeWrite(t_ns, *_clamp(self._safe.command(t_ns, self._config), pmax)))
+        final = _clamp(self._safe.target(self._config), pmax)
         out.append(SafeWrite(out[-1].stamp_ns if out else start, *final))
         self._written = final
         return out
@@ -817,30 +863,5 @@ class Supervisor:
     def _enter_safe(self, state: str, reason: str = '') -> None:
         """Go to ``state`` (disabled or fault); the safe state starts at the newest sample."""
         self._reason = reason if state == FAULT else ''
-        self._safe_mode = self._config.safe_state
-        self._safe_entry_ns = self._time_ns or 0
-        m = self._measurement
-        self._safe_from = (_clamp((m.pressure_a_pa, m.pressure_b_pa),
-                                  self._config.pressure_max_pa)
-                           if self._safe_mode == 'hold' and m is not None else self._written)
+        self._safe.enter(self._config, self._time_ns or 0, self._measurement, self._written)
         self._set_state(state, reason)
-
-    def _enabled_command(self) -> tuple[float, float]:
-        """The newest commands, blended in from the measured pressures after enable."""
-        pa, pb = self._book.pressures()
-        ramp = self._config.enable_ramp_s
-        if ramp > 0.0:
-            w = ((self._stamp_ns or 0) - self._enable_ns) * 1e-9 / ramp
-            if w < 1.0:
-                return _toward(self._enable_from, (pa, pb), max(w, 0.0))
-        return pa, pb
-
-    def _safe_command(self, at_ns: int | None = None) -> tuple[float, float]:
-        """The safe state at the newest sample (or at ``at_ns``), with its ramp."""
-        if self._safe_mode == 'hold':
-            return self._safe_from
-        ramp = self._config.safe_ramp_s
-        t = ((self._time_ns or 0) if at_ns is None else at_ns) - self._safe_entry_ns
-        w = 1.0 if ramp <= 0.0 else min(max(t * 1e-9 / ramp, 0.0), 1.0)
-        return _toward(self._safe_from, _safe_target(self._safe_mode, self._safe_from,
-                                                     self._config), w)
