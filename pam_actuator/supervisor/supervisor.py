@@ -517,6 +517,12 @@ class _CommandBook:
 class Supervisor:
     """The hardware interface's latch, watchdog, safe states and valve-write choke point.
 
+    The state machine of the fault table (see the module docs): every change of :attr:`state`
+    goes through one transition, which enters the safe state.  It asks its parts: the
+    commands' book (:class:`_CommandBook`), the torque and pressure monitor
+    (:class:`_Monitor`), the setpoint watchdog's clock (:class:`_SetpointWatchdog`), the safe
+    state's ramp (:class:`_SafeState`) and the detector, and counts what they find.
+
     Parameters
     ----------
     config : SupervisorConfig
@@ -575,7 +581,7 @@ class Supervisor:
         if config.setpoint_watchdog_s != old.setpoint_watchdog_s:
             self._setpoints.since_ns = self._stamp_ns or 0  # a new watchdog starts afresh
         if config.safe_state != old.safe_state and self._state != ENABLED:
-            self._enter_safe(self._state, self._reason)
+            self._go(self._state, self._reason)
 
     @property
     def state(self) -> str:
@@ -628,7 +634,7 @@ class Supervisor:
         self._armed = False
         self._enable_pending = False
         if self._state == ENABLED:
-            self._enter_safe(DISABLED, 'deactivated')
+            self._go(DISABLED, 'deactivated')
 
     def enable(self) -> tuple[bool, str]:
         """Start the motion: refused while a fault is latched, unless armed, and unless both
@@ -663,27 +669,26 @@ class Supervisor:
                                     self._config.pressure_max_pa)
                              if m is not None else self._written)
         self._enable_pending = False
-        self._reason = ''
-        self._set_state(ENABLED)
+        self._go(ENABLED)
         return True, 'enabled'
 
     def disable(self) -> tuple[bool, str]:
         """Disable (the safe state from the next tick); also clears a latched fault."""
-        self._enter_safe(DISABLED)
+        self._go(DISABLED)
         return True, 'disabled'
 
     def emergency_stop(self, source: str) -> tuple[bool, str]:
         """Latch a fault (the safe state from the next tick) until :meth:`reset`."""
         self._counts['emergency_stop'] += 1
         self._enable_pending = False
-        self._enter_safe(FAULT, f'emergency stop ({source})')
+        self._go(FAULT, f'emergency stop ({source})')
         return True, 'safe state, latched until reset'
 
     def reset(self) -> tuple[bool, str]:
         """Clear a latched fault, to disabled (nothing moves until :meth:`enable`)."""
         if self._state != FAULT:
             return True, f'no fault to reset ({self._state})'
-        self._enter_safe(DISABLED)
+        self._go(DISABLED)
         return True, 'fault cleared; disabled'
 
     def fault(self, reason: str, driver: bool = False) -> tuple[float, float]:
@@ -697,7 +702,7 @@ class Supervisor:
         if driver:
             self._counts['driver'] += 1
         if driver or self._state != FAULT:
-            self._enter_safe(FAULT, reason)
+            self._go(FAULT, reason)
         self._written = _clamp(self._safe.command(self._time_ns or 0, self._config),
                                self._config.pressure_max_pa)
         return self._written
@@ -715,7 +720,7 @@ class Supervisor:
         if at_ns is not None:
             self._time_ns = at_ns if self._time_ns is None else max(self._time_ns, at_ns)
         if self._state != FAULT:
-            self._enter_safe(FAULT, f'sensor fault: {reason}')
+            self._go(FAULT, f'sensor fault: {reason}')
         self._written = _clamp(self._safe.command(self._time_ns or 0, self._config),
                                self._config.pressure_max_pa)
         return self._written
@@ -746,7 +751,7 @@ class Supervisor:
             self._counts[f'foreign_{muscle}'] += 1
         self._book.foreign[i] = foreign
         if foreign and self._state == ENABLED:
-            self._enter_safe(FAULT, f'foreign command source for muscle {muscle}: {foreign}')
+            self._go(FAULT, f'foreign command source for muscle {muscle}: {foreign}')
 
     def on_setpoint(self, arrival_ns: int) -> None:
         """A setpoint message (torque or stiffness, valid or not, from any publisher) arrived
@@ -771,7 +776,7 @@ class Supervisor:
             gap_ms = max((self._stamp_ns - c.stamp_ns) * 1e-6 for c in book.commands)
             self._lateness.count(late, held, missing, gap_ms)
             if any(missing):
-                self._enter_safe(FAULT, _timeout_text(
+                self._go(FAULT, _timeout_text(
                     [m for m, x in zip(MUSCLES, missing) if x], book.commands, self._index,
                     self._stamp_ns, self._config))
             elif self._config.setpoint_watchdog_s > 0.0:
@@ -779,10 +784,10 @@ class Supervisor:
                                                self._config.setpoint_watchdog_s)
                 if gone:
                     self._counts['setpoint_watchdog'] += 1
-                    self._enter_safe(FAULT, gone)
+                    self._go(FAULT, gone)
         book.new = [False, False]
         if self._state == ENABLED and not self._armed:
-            self._enter_safe(DISABLED, 'not active')            # cannot be; never move unarmed
+            self._go(DISABLED, 'not active')            # cannot be; never move unarmed
         if self._state == ENABLED:
             pa, pb = _blend(self._enable_from, book.pressures(),
                             (self._stamp_ns or 0) - self._enable_ns, self._config.enable_ramp_s)
@@ -790,7 +795,7 @@ class Supervisor:
             pa, pb = self._safe.command(self._time_ns or 0, self._config)
         # the choke point: nothing non-finite or out of range leaves the supervisor
         if not (math.isfinite(pa) and math.isfinite(pb)):
-            self._enter_safe(FAULT, f'non-finite command ({pa!r}, {pb!r})')
+            self._go(FAULT, f'non-finite command ({pa!r}, {pb!r})')
             pa, pb = self._safe.command(self._time_ns or 0, self._config)
         self._written = _clamp((pa, pb), self._config.pressure_max_pa)
         return self._written
@@ -808,18 +813,17 @@ class Supervisor:
         if self._detector is not None:
             for d in self._detector.step(measurement, *self._written):
                 if self._state != FAULT:
-                    self._enter_safe(FAULT, f'sensor fault {d.code} at {d.time_s:.6f} s: '
-                                            f'{d.message}')
+                    self._go(FAULT, f'sensor fault {d.code} at {d.time_s:.6f} s: {d.message}')
         if not all(math.isfinite(x) for x in measurement):
             self._counts['sensor'] += 1
             if self._state != FAULT:
-                self._enter_safe(FAULT, f'sensor: non-finite reading {tuple(measurement)}')
+                self._go(FAULT, f'sensor: non-finite reading {tuple(measurement)}')
         else:
             trip = self._monitor.check(measurement, stamp_ns, self._config)
             if trip:
                 self._counts['monitor'] += 1
                 if self._state != FAULT:
-                    self._enter_safe(FAULT, trip)
+                    self._go(FAULT, trip)
         self._stamp_ns = stamp_ns
         self._time_ns = stamp_ns if self._time_ns is None else max(self._time_ns, stamp_ns)
         self._index += 1
@@ -839,8 +843,7 @@ class Supervisor:
         self._armed = False
         self._enable_pending = False
         if self._state == ENABLED or (why != 'cleanup' and self._state != FAULT):
-            self._enter_safe(DISABLED if why == 'cleanup' else FAULT,
-                             '' if why == 'cleanup' else why)
+            self._go(DISABLED if why == 'cleanup' else FAULT, '' if why == 'cleanup' else why)
         ramp_s = 0.0 if self._safe.mode == 'hold' else self._config.safe_ramp_s
         period_ns = int(round(self._config.period_s * 1e9))
         start = self._time_ns or 0
@@ -854,14 +857,15 @@ class Supervisor:
         self._written = final
         return out
 
-    # -- rules ----------------------------------------------------------------------------
-    def _set_state(self, state: str, reason: str = '') -> None:
+    # -- the one transition ---------------------------------------------------------------
+    def _go(self, state: str, reason: str = '') -> None:
+        """Go to ``state`` for ``reason`` (kept as :attr:`fault_reason` in ``fault``): every
+        change of :attr:`state` comes here.  To disabled or fault, the safe state starts at
+        the loop's newest time."""
+        self._reason = reason if state == FAULT else ''
+        if state != ENABLED:
+            self._safe.enter(self._config, self._time_ns or 0, self._measurement,
+                             self._written)
         was, self._state = self._state, state
         if was != state and self._notify is not None:
             self._notify(was, state, reason)
-
-    def _enter_safe(self, state: str, reason: str = '') -> None:
-        """Go to ``state`` (disabled or fault); the safe state starts at the newest sample."""
-        self._reason = reason if state == FAULT else ''
-        self._safe.enter(self._config, self._time_ns or 0, self._measurement, self._written)
-        self._set_state(state, reason)
