@@ -307,15 +307,6 @@ def _clamp(p: tuple[float, float], pmax: float) -> tuple[float, float]:
             min(max(p[1], 0.0), pmax) if math.isfinite(p[1]) else 0.0)
 
 
-def _safe_target(mode: str, start: tuple[float, float],
-                 config: SupervisorConfig) -> tuple[float, float]:
-    """Where the safe state ends: ``start`` (hold), 0 Pa (vent) or the cocontraction."""
-    if mode == 'hold':
-        return start
-    p = 0.0 if mode == 'vent' else config.safe_cocontract_pa
-    return p, p
-
-
 def _timeout_text(late: list[str], commands, index: int, stamp_ns: int,
                   config: SupervisorConfig) -> str:
     """The fault reason of a command timeout, naming each late muscle and its age."""
@@ -336,8 +327,201 @@ def _toward(start: tuple[float, float], target: tuple[float, float],
     return (start[0] + w * (target[0] - start[0]), start[1] + w * (target[1] - start[1]))
 
 
+def _blend(start: tuple[float, float], target: tuple[float, float], elapsed_ns: int,
+           ramp_s: float) -> tuple[float, float]:
+    """``target`` (Pa), blended in from ``start`` (Pa) over ``ramp_s`` (s), ``elapsed_ns``
+    (ns) after the blend began: the enable ramp."""
+    if ramp_s > 0.0:
+        w = elapsed_ns * 1e-9 / ramp_s
+        if w < 1.0:
+            return _toward(start, target, max(w, 0.0))
+    return target
+
+
+class _SafeState:
+    """The safe state entered last: its mode (``safe_state`` on entry), the time of entry
+    (ns) and where it starts (Pa): the command written last, or in ``hold`` the pressures
+    measured on entry."""
+
+    __slots__ = ('mode', 'entry_ns', 'start')
+
+    def __init__(self, mode: str) -> None:
+        self.mode = mode
+        self.entry_ns = 0
+        self.start = (0.0, 0.0)
+
+    def enter(self, config: SupervisorConfig, at_ns: int, measured: Measurement | None,
+              written: tuple[float, float]) -> None:
+        """Enter ``config.safe_state`` at ``at_ns`` (ns), from ``written`` (Pa) or, in
+        ``hold``, from the ``measured`` pressures when there is a sample."""
+        self.mode = config.safe_state
+        self.entry_ns = at_ns
+        m = measured
+        self.start = (_clamp((m.pressure_a_pa, m.pressure_b_pa), config.pressure_max_pa)
+                      if self.mode == 'hold' and m is not None else written)
+
+    def target(self, config: SupervisorConfig) -> tuple[float, float]:
+        """Where the safe state ends, Pa: the start (hold), 0 (vent) or the cocontraction."""
+        if self.mode == 'hold':
+            return self.start
+        p = 0.0 if self.mode == 'vent' else config.safe_cocontract_pa
+        return p, p
+
+    def command(self, at_ns: int, config: SupervisorConfig) -> tuple[float, float]:
+        """The safe command at ``at_ns`` (ns), Pa: ramped from the start to the target over
+        ``config.safe_ramp_s`` (s) from the entry (held in ``hold``)."""
+        if self.mode == 'hold':
+            return self.start
+        ramp = config.safe_ramp_s
+        t = at_ns - self.entry_ns
+        w = 1.0 if ramp <= 0.0 else min(max(t * 1e-9 / ramp, 0.0), 1.0)
+        return _toward(self.start, self.target(config), w)
+
+
+class _Monitor:
+    """The torque and pressure monitor (see the module docs): counts the finite samples in a
+    row beyond a limit, and names the fault when the count reaches ``monitor_periods``."""
+
+    __slots__ = ('_torque_nm', 'beyond')
+
+    def __init__(self, torque_nm: Callable[[Measurement], float] | None) -> None:
+        self._torque_nm = torque_nm
+        #: samples in a row beyond a monitor limit
+        self.beyond = 0
+
+    def check(self, m: Measurement, stamp_ns: int, config: SupervisorConfig) -> str:
+        """One finite sample taken at ``stamp_ns`` (ns), on the limits of ``config``: the
+        fault reason when it is the ``monitor_periods``-th in a row beyond a limit, else ''
+        (also when the monitor is off, ``monitor_periods`` 0)."""
+        c = config
+        if c.monitor_periods <= 0:
+            return ''
+        p_limit = c.pressure_max_pa + c.monitor_pressure_margin_pa
+        t_limit = c.torque_max_nm + c.monitor_torque_margin_nm
+        torque = self._torque_nm(m) if self._torque_nm is not None else 0.0
+        over = []
+        if abs(torque) > t_limit:
+            over.append(f'torque {torque:.4g} N m beyond +-{t_limit:g}')
+        for name, p in (('a', m.pressure_a_pa), ('b', m.pressure_b_pa)):
+            if p > p_limit:
+                over.append(f'pressure {name} {p:.4g} Pa above {p_limit:g}')
+        if not over:
+            self.beyond = 0
+            return ''
+        self.beyond += 1
+        if self.beyond != c.monitor_periods:
+            return ''
+        return (f'monitor: {", ".join(over)} for {self.beyond} samples '
+                f'(at {stamp_ns * 1e-9:.6f} s)')
+
+
+class _SetpointWatchdog:
+    """The setpoint watchdog's clock (see the module docs): the newest setpoint arrival and
+    the time it restarted from (``enable``, a new ``setpoint_watchdog_s``), ns on the
+    samples' time base."""
+
+    __slots__ = ('newest_ns', 'since_ns')
+
+    def __init__(self) -> None:
+        #: the newest setpoint arrival, ns; None: none yet
+        self.newest_ns: int | None = None
+        #: the watchdog counts from here when no setpoint came since, ns
+        self.since_ns = 0
+
+    def arrived(self, arrival_ns: int) -> None:
+        """A setpoint message arrived at ``arrival_ns`` (ns)."""
+        if self.newest_ns is None or arrival_ns > self.newest_ns:
+            self.newest_ns = arrival_ns
+
+    def expired(self, now_ns: int, limit_s: float) -> str:
+        """The fault reason when no setpoint came since the restart, or none for longer than
+        ``limit_s`` (s), at ``now_ns`` (ns); else ''."""
+        since = self.since_ns
+        if self.newest_ns is not None and self.newest_ns > since:
+            since = self.newest_ns
+        # in ns: a gap of exactly limit_s is alive, whatever the float rounding
+        gap_ns = now_ns - since
+        if gap_ns <= int(round(limit_s * 1e9)):
+            return ''
+        return (f'no setpoint for {gap_ns * 1e-9:.3g} s: the commander or its link is gone '
+                f'(setpoint_watchdog_s {limit_s:g} s)')
+
+    def age_s(self, now_ns: int | None) -> float | None:
+        """s from the newest arrival to ``now_ns`` (ns); None without either."""
+        if self.newest_ns is None or now_ns is None:
+            return None
+        return (now_ns - self.newest_ns) * 1e-9
+
+
+class _CommandBook:
+    """The force controllers' commands, per muscle (a, b): the newest accepted one, whether
+    one came since the last period, and what else publishes the muscle's commands; and the
+    recent samples' numbers by stamp, so that a command names the sample it answers."""
+
+    __slots__ = ('commands', 'new', 'foreign', '_index_of')
+
+    def __init__(self) -> None:
+        #: per muscle, the newest accepted command
+        self.commands: list[Command | None] = [None, None]
+        #: per muscle, a command came since the last period
+        self.new = [False, False]
+        #: per muscle, what else publishes its commands ('' : only the paired source)
+        self.foreign = ['', '']
+        #: sample stamp (ns) -> its number (1, 2, ...): a command's age is counted in samples
+        self._index_of: OrderedDict[int, int] = OrderedDict()
+
+    def numbered(self, stamp_ns: int, index: int) -> None:
+        """The sample stamped ``stamp_ns`` (ns) is number ``index``: commands may answer it
+        while it is among the newest ``_STAMPS_KEPT``."""
+        self._index_of[stamp_ns] = index
+        if len(self._index_of) > _STAMPS_KEPT:
+            self._index_of.popitem(last=False)
+
+    def offer(self, i: int, stamp_ns: int, pressure_pa: float, pmax_pa: float) -> Verdict:
+        """Muscle ``i``'s (0: a, 1: b) command of ``pressure_pa`` (Pa) answering the sample
+        stamped ``stamp_ns`` (ns): kept as the newest unless foreign, non-finite, outside
+        [0, ``pmax_pa``], answering no recent sample or overtaken (counting is the caller's)."""
+        if self.foreign[i]:
+            return Verdict.FOREIGN
+        if not (math.isfinite(pressure_pa) and 0.0 <= pressure_pa <= pmax_pa * (1 + 1e-12)):
+            return Verdict.OUT_OF_RANGE
+        index = self._index_of.get(stamp_ns)
+        if index is None:
+            return Verdict.UNKNOWN_SAMPLE
+        old = self.commands[i]
+        if old is not None and index < old.sample_index:
+            return Verdict.OVERTAKEN
+        self.commands[i] = Command(stamp_ns, pressure_pa, index)
+        self.new[i] = True
+        return Verdict.ACCEPTED
+
+    def fresh(self, newest_ns: int | None, timeout_s: float) -> tuple[bool, bool]:
+        """Per muscle, its newest command answers a sample within ``timeout_s`` (s) of the
+        newest one, stamped ``newest_ns`` (ns)."""
+        # in ns: an age of exactly timeout_s is fresh, whatever the float rounding
+        limit_ns = int(round(timeout_s * 1e9))
+        a, b = self.commands
+        return (a is not None and newest_ns - a.stamp_ns <= limit_ns,
+                b is not None and newest_ns - b.stamp_ns <= limit_ns)
+
+    def answered(self, stamp_ns: int | None) -> bool:
+        """Both newest commands answer the sample stamped ``stamp_ns`` (ns)."""
+        return stamp_ns is not None and all(c is not None and c.stamp_ns == stamp_ns
+                                            for c in self.commands)
+
+    def pressures(self) -> tuple[float, float]:
+        """The newest commands' pressures (P_a, P_b), Pa (both must have come)."""
+        return self.commands[0].pressure_pa, self.commands[1].pressure_pa
+
+
 class Supervisor:
     """The hardware interface's latch, watchdog, safe states and valve-write choke point.
+
+    The state machine of the fault table (see the module docs): every change of :attr:`state`
+    goes through one transition, which enters the safe state.  It asks its parts: the
+    commands' book (:class:`_CommandBook`), the torque and pressure monitor
+    (:class:`_Monitor`), the setpoint watchdog's clock (:class:`_SetpointWatchdog`), the safe
+    state's ramp (:class:`_SafeState`) and the detector, and counts what they find.
 
     Parameters
     ----------
@@ -362,11 +546,7 @@ class Supervisor:
                  torque_nm: Callable[[Measurement], float] | None = None) -> None:
         self._config = config
         self._detector = detector
-        self._torque_nm = torque_nm
-        #: samples in a row beyond a monitor limit
-        self._beyond = 0
-        #: per muscle, what else publishes its commands ('' : only the paired source)
-        self._foreign = ['', '']
+        self._monitor = _Monitor(torque_nm)
         self._notify = on_transition
         self._state = FAULT if fault_reason else DISABLED
         self._reason = fault_reason
@@ -375,12 +555,7 @@ class Supervisor:
         self._counts = dict.fromkeys(COUNTERS, 0)
         self._ticks = 0
         self._lateness = _LatenessCounter()
-        #: per muscle, a command came since the last tick
-        self._new = [False, False]
-        #: per muscle, the newest accepted command
-        self._cmd: list[Command | None] = [None, None]
-        #: sample stamp -> its number (1, 2, ...): a command's age is counted in samples
-        self._stamp_index: OrderedDict[int, int] = OrderedDict()
+        self._book = _CommandBook()
         self._index = 0
         self._stamp_ns: int | None = None
         #: the loop's newest time, ns: the newest sample's stamp, or a later failed read of a
@@ -388,14 +563,10 @@ class Supervisor:
         self._time_ns: int | None = None
         self._measurement: Measurement | None = None
         self._written = (0.0, 0.0)
-        self._safe_mode = config.safe_state
-        self._safe_entry_ns = 0
-        self._safe_from = (0.0, 0.0)
+        self._safe = _SafeState(config.safe_state)
         self._enable_ns = 0
-        self._watch_from_ns = 0
         self._enable_from = (0.0, 0.0)
-        #: the newest setpoint arrival (ns, the samples' time base); None: none yet
-        self._setpoint_ns: int | None = None
+        self._setpoints = _SetpointWatchdog()
 
     # -- read-only state ------------------------------------------------------------------
     @property
@@ -408,9 +579,9 @@ class Supervisor:
     def config(self, config: SupervisorConfig) -> None:
         old, self._config = self._config, config
         if config.setpoint_watchdog_s != old.setpoint_watchdog_s:
-            self._watch_from_ns = self._stamp_ns or 0       # a new watchdog starts afresh
+            self._setpoints.since_ns = self._stamp_ns or 0  # a new watchdog starts afresh
         if config.safe_state != old.safe_state and self._state != ENABLED:
-            self._enter_safe(self._state, self._reason)
+            self._go(self._state, self._reason)
 
     @property
     def state(self) -> str:
@@ -436,19 +607,18 @@ class Supervisor:
 
     def answered(self) -> bool:
         """Both newest commands answer the newest sample (lockstep steps on that)."""
-        s = self._stamp_ns
-        return s is not None and all(c is not None and c.stamp_ns == s for c in self._cmd)
+        return self._book.answered(self._stamp_ns)
 
     def status(self) -> SupervisorStatus:
         """Everything diagnostics reports, at once."""
-        ages = tuple(None if c is None else self._index - c.sample_index for c in self._cmd)
+        commands = self._book.commands
+        ages = tuple(None if c is None else self._index - c.sample_index for c in commands)
         ms = tuple(None if c is None or self._stamp_ns is None
-                   else (self._stamp_ns - c.stamp_ns) * 1e-6 for c in self._cmd)
+                   else (self._stamp_ns - c.stamp_ns) * 1e-6 for c in commands)
         codes = () if self._detector is None else tuple(sorted(self._detector.codes))
-        setpoint_age = (None if self._setpoint_ns is None or self._stamp_ns is None
-                        else (self._stamp_ns - self._setpoint_ns) * 1e-9)
-        return SupervisorStatus(self._state, self._reason, self._armed, self._safe_mode,
-                                self._ticks, self._index, tuple(self._cmd), ages, ms,
+        setpoint_age = self._setpoints.age_s(self._stamp_ns)
+        return SupervisorStatus(self._state, self._reason, self._armed, self._safe.mode,
+                                self._ticks, self._index, tuple(commands), ages, ms,
                                 dict(self._counts), self._written, codes,
                                 self._lateness.frozen(), setpoint_age)
 
@@ -464,7 +634,7 @@ class Supervisor:
         self._armed = False
         self._enable_pending = False
         if self._state == ENABLED:
-            self._enter_safe(DISABLED, 'deactivated')
+            self._go(DISABLED, 'deactivated')
 
     def enable(self) -> tuple[bool, str]:
         """Start the motion: refused while a fault is latched, unless armed, and unless both
@@ -482,43 +652,43 @@ class Supervisor:
             return True, 'already enabled'
         if not self._armed:
             return False, 'not armed: activate the hardware interface first'
-        foreign = [f'muscle {m}: {why}' for m, why in zip(MUSCLES, self._foreign) if why]
+        foreign = [f'muscle {m}: {why}' for m, why in zip(MUSCLES, self._book.foreign) if why]
         if foreign:
             return False, 'foreign command source (' + '; '.join(foreign) + ')'
-        stale = [m for m in MUSCLES if not self._fresh(m)]
+        fresh = self._book.fresh(self._stamp_ns, self._config.command_timeout_s)
+        stale = [m for m, f in zip(MUSCLES, fresh) if not f]
         if stale:
             return False, ('no fresh pressure command from the force controller of muscle '
                            + ' and '.join(stale) + ': is it running and active?')
         if self._detector is not None:
             self._detector.reset()
         self._enable_ns = self._stamp_ns or 0
-        self._watch_from_ns = self._enable_ns          # the setpoint watchdog starts afresh
+        self._setpoints.since_ns = self._enable_ns     # the setpoint watchdog starts afresh
         m = self._measurement
         self._enable_from = (_clamp((m.pressure_a_pa, m.pressure_b_pa),
                                     self._config.pressure_max_pa)
                              if m is not None else self._written)
         self._enable_pending = False
-        self._reason = ''
-        self._set_state(ENABLED)
+        self._go(ENABLED)
         return True, 'enabled'
 
     def disable(self) -> tuple[bool, str]:
         """Disable (the safe state from the next tick); also clears a latched fault."""
-        self._enter_safe(DISABLED)
+        self._go(DISABLED)
         return True, 'disabled'
 
     def emergency_stop(self, source: str) -> tuple[bool, str]:
         """Latch a fault (the safe state from the next tick) until :meth:`reset`."""
         self._counts['emergency_stop'] += 1
         self._enable_pending = False
-        self._enter_safe(FAULT, f'emergency stop ({source})')
+        self._go(FAULT, f'emergency stop ({source})')
         return True, 'safe state, latched until reset'
 
     def reset(self) -> tuple[bool, str]:
         """Clear a latched fault, to disabled (nothing moves until :meth:`enable`)."""
         if self._state != FAULT:
             return True, f'no fault to reset ({self._state})'
-        self._enter_safe(DISABLED)
+        self._go(DISABLED)
         return True, 'fault cleared; disabled'
 
     def fault(self, reason: str, driver: bool = False) -> tuple[float, float]:
@@ -532,8 +702,9 @@ class Supervisor:
         if driver:
             self._counts['driver'] += 1
         if driver or self._state != FAULT:
-            self._enter_safe(FAULT, reason)
-        self._written = _clamp(self._safe_command(), self._config.pressure_max_pa)
+            self._go(FAULT, reason)
+        self._written = _clamp(self._safe.command(self._time_ns or 0, self._config),
+                               self._config.pressure_max_pa)
         return self._written
 
     def sensor_fault(self, reason: str, at_ns: int | None = None) -> tuple[float, float]:
@@ -549,8 +720,9 @@ class Supervisor:
         if at_ns is not None:
             self._time_ns = at_ns if self._time_ns is None else max(self._time_ns, at_ns)
         if self._state != FAULT:
-            self._enter_safe(FAULT, f'sensor fault: {reason}')
-        self._written = _clamp(self._safe_command(), self._config.pressure_max_pa)
+            self._go(FAULT, f'sensor fault: {reason}')
+        self._written = _clamp(self._safe.command(self._time_ns or 0, self._config),
+                               self._config.pressure_max_pa)
         return self._written
 
     # -- the loop -------------------------------------------------------------------------
@@ -558,24 +730,13 @@ class Supervisor:
         """A force controller's pressure command (Pa) for muscle ``a`` or ``b``, stamped with
         the sample it answers (ns); refused unless finite, within [0, pressure_max_pa] and
         answering one of the recent samples."""
-        i = MUSCLES.index(muscle)
-        if self._foreign[i]:
+        verdict = self._book.offer(MUSCLES.index(muscle), stamp_ns, pressure_pa,
+                                   self._config.pressure_max_pa)
+        if verdict is Verdict.FOREIGN:
             self._counts[f'foreign_{muscle}'] += 1
-            return Verdict.FOREIGN
-        pmax = self._config.pressure_max_pa
-        if not (math.isfinite(pressure_pa) and 0.0 <= pressure_pa <= pmax * (1 + 1e-12)):
+        elif verdict is Verdict.OUT_OF_RANGE or verdict is Verdict.UNKNOWN_SAMPLE:
             self._counts[f'command_{muscle}'] += 1
-            return Verdict.OUT_OF_RANGE
-        index = self._stamp_index.get(stamp_ns)
-        if index is None:
-            self._counts[f'command_{muscle}'] += 1
-            return Verdict.UNKNOWN_SAMPLE
-        old = self._cmd[i]
-        if old is not None and index < old.sample_index:
-            return Verdict.OVERTAKEN
-        self._cmd[i] = Command(stamp_ns, pressure_pa, index)
-        self._new[i] = True
-        return Verdict.ACCEPTED
+        return verdict
 
     def command_source(self, muscle: str, foreign: str) -> None:
         """Who publishes muscle ``a``'s or ``b``'s commands, as the shell finds each period:
@@ -586,47 +747,56 @@ class Supervisor:
         accepted since the last period are not written: the safe state is).
         """
         i = MUSCLES.index(muscle)
-        if foreign and not self._foreign[i]:
+        if foreign and not self._book.foreign[i]:
             self._counts[f'foreign_{muscle}'] += 1
-        self._foreign[i] = foreign
+        self._book.foreign[i] = foreign
         if foreign and self._state == ENABLED:
-            self._enter_safe(FAULT, f'foreign command source for muscle {muscle}: {foreign}')
+            self._go(FAULT, f'foreign command source for muscle {muscle}: {foreign}')
 
     def on_setpoint(self, arrival_ns: int) -> None:
         """A setpoint message (torque or stiffness, valid or not, from any publisher) arrived
         at ``arrival_ns``, in the samples' time base (ns): the setpoint watchdog's liveness."""
-        if self._setpoint_ns is None or arrival_ns > self._setpoint_ns:
-            self._setpoint_ns = arrival_ns
+        self._setpoints.arrived(arrival_ns)
 
     def tick(self) -> tuple[float, float]:
         """The valve command of this control period, (P_a, P_b) Pa: finite and within
         [0, pressure_max_pa] whatever came in.  Enabled: the newest commands (blended in after
         enable), unless one is stale (a fault); otherwise the safe state."""
         self._ticks += 1
-        if self._enable_pending and self._fresh('a') and self._fresh('b'):
+        book = self._book
+        timeout_s = self._config.command_timeout_s
+        if self._enable_pending and all(book.fresh(self._stamp_ns, timeout_s)):
             self.enable()
         if self._state == ENABLED:
             # how this period's commands came; a missing one is the fault
-            missing = tuple(not self._fresh(m) for m in MUSCLES)
-            late = tuple(self._new[i] and not missing[i] and c.stamp_ns != self._stamp_ns
-                         for i, c in enumerate(self._cmd))
-            held = tuple(not self._new[i] and not missing[i] for i in range(2))
-            gap_ms = max((self._stamp_ns - c.stamp_ns) * 1e-6 for c in self._cmd)
+            missing = tuple(not f for f in book.fresh(self._stamp_ns, timeout_s))
+            late = tuple(book.new[i] and not missing[i] and c.stamp_ns != self._stamp_ns
+                         for i, c in enumerate(book.commands))
+            held = tuple(not book.new[i] and not missing[i] for i in range(2))
+            gap_ms = max((self._stamp_ns - c.stamp_ns) * 1e-6 for c in book.commands)
             self._lateness.count(late, held, missing, gap_ms)
             if any(missing):
-                self._enter_safe(FAULT, _timeout_text(
-                    [m for m, x in zip(MUSCLES, missing) if x], self._cmd, self._index,
+                self._go(FAULT, _timeout_text(
+                    [m for m, x in zip(MUSCLES, missing) if x], book.commands, self._index,
                     self._stamp_ns, self._config))
             elif self._config.setpoint_watchdog_s > 0.0:
-                self._watch_setpoints()
-        self._new = [False, False]
+                gone = self._setpoints.expired(self._stamp_ns or 0,
+                                               self._config.setpoint_watchdog_s)
+                if gone:
+                    self._counts['setpoint_watchdog'] += 1
+                    self._go(FAULT, gone)
+        book.new = [False, False]
         if self._state == ENABLED and not self._armed:
-            self._enter_safe(DISABLED, 'not active')            # cannot be; never move unarmed
-        pa, pb = self._enabled_command() if self._state == ENABLED else self._safe_command()
+            self._go(DISABLED, 'not active')            # cannot be; never move unarmed
+        if self._state == ENABLED:
+            pa, pb = _blend(self._enable_from, book.pressures(),
+                            (self._stamp_ns or 0) - self._enable_ns, self._config.enable_ramp_s)
+        else:
+            pa, pb = self._safe.command(self._time_ns or 0, self._config)
         # the choke point: nothing non-finite or out of range leaves the supervisor
         if not (math.isfinite(pa) and math.isfinite(pb)):
-            self._enter_safe(FAULT, f'non-finite command ({pa!r}, {pb!r})')
-            pa, pb = self._safe_command()
+            self._go(FAULT, f'non-finite command ({pa!r}, {pb!r})')
+            pa, pb = self._safe.command(self._time_ns or 0, self._config)
         self._written = _clamp((pa, pb), self._config.pressure_max_pa)
         return self._written
 
@@ -643,20 +813,21 @@ class Supervisor:
         if self._detector is not None:
             for d in self._detector.step(measurement, *self._written):
                 if self._state != FAULT:
-                    self._enter_safe(FAULT, f'sensor fault {d.code} at {d.time_s:.6f} s: '
-                                            f'{d.message}')
+                    self._go(FAULT, f'sensor fault {d.code} at {d.time_s:.6f} s: {d.message}')
         if not all(math.isfinite(x) for x in measurement):
             self._counts['sensor'] += 1
             if self._state != FAULT:
-                self._enter_safe(FAULT, f'sensor: non-finite reading {tuple(measurement)}')
+                self._go(FAULT, f'sensor: non-finite reading {tuple(measurement)}')
         else:
-            self._monitor(measurement, stamp_ns)
+            trip = self._monitor.check(measurement, stamp_ns, self._config)
+            if trip:
+                self._counts['monitor'] += 1
+                if self._state != FAULT:
+                    self._go(FAULT, trip)
         self._stamp_ns = stamp_ns
         self._time_ns = stamp_ns if self._time_ns is None else max(self._time_ns, stamp_ns)
         self._index += 1
-        self._stamp_index[stamp_ns] = self._index
-        if len(self._stamp_index) > _STAMPS_KEPT:
-            self._stamp_index.popitem(last=False)
+        self._book.numbered(stamp_ns, self._index)
         self._measurement = measurement
         return stamp_ns
 
@@ -672,100 +843,29 @@ class Supervisor:
         self._armed = False
         self._enable_pending = False
         if self._state == ENABLED or (why != 'cleanup' and self._state != FAULT):
-            self._enter_safe(DISABLED if why == 'cleanup' else FAULT,
-                             '' if why == 'cleanup' else why)
-        ramp_s = 0.0 if self._safe_mode == 'hold' else self._config.safe_ramp_s
+            self._go(DISABLED if why == 'cleanup' else FAULT, '' if why == 'cleanup' else why)
+        ramp_s = 0.0 if self._safe.mode == 'hold' else self._config.safe_ramp_s
         period_ns = int(round(self._config.period_s * 1e9))
         start = self._time_ns or 0
         pmax = self._config.pressure_max_pa
         out = []
         for k in range(int(math.ceil(ramp_s / self._config.period_s))):
             t_ns = start + (k + 1) * period_ns
-            out.append(SafeWrite(t_ns, *_clamp(self._safe_command(t_ns), pmax)))
-        final = _clamp(_safe_target(self._safe_mode, self._safe_from, self._config), pmax)
+            out.append(SafeWrite(t_ns, *_clamp(self._safe.command(t_ns, self._config), pmax)))
+        final = _clamp(self._safe.target(self._config), pmax)
         out.append(SafeWrite(out[-1].stamp_ns if out else start, *final))
         self._written = final
         return out
 
-    # -- rules ----------------------------------------------------------------------------
-    def _watch_setpoints(self) -> None:
-        """Enabled: no setpoint since enable, or none for longer than ``setpoint_watchdog_s``
-        (at the newest sample), is the fault."""
-        since = self._watch_from_ns
-        if self._setpoint_ns is not None and self._setpoint_ns > since:
-            since = self._setpoint_ns
-        limit_s = self._config.setpoint_watchdog_s
-        # in ns: a gap of exactly setpoint_watchdog_s is alive, whatever the float rounding
-        gap_ns = (self._stamp_ns or 0) - since
-        if gap_ns > int(round(limit_s * 1e9)):
-            self._counts['setpoint_watchdog'] += 1
-            self._enter_safe(FAULT, f'no setpoint for {gap_ns * 1e-9:.3g} s: the commander or '
-                                    f'its link is gone (setpoint_watchdog_s {limit_s:g} s)')
-
-    def _monitor(self, m: Measurement, stamp_ns: int) -> None:
-        """The torque and pressure monitor on a finite sample (see the module docs)."""
-        c = self._config
-        if c.monitor_periods <= 0:
-            return
-        p_limit = c.pressure_max_pa + c.monitor_pressure_margin_pa
-        t_limit = c.torque_max_nm + c.monitor_torque_margin_nm
-        torque = self._torque_nm(m) if self._torque_nm is not None else 0.0
-        over = []
-        if abs(torque) > t_limit:
-            over.append(f'torque {torque:.4g} N m beyond +-{t_limit:g}')
-        for name, p in (('a', m.pressure_a_pa), ('b', m.pressure_b_pa)):
-            if p > p_limit:
-                over.append(f'pressure {name} {p:.4g} Pa above {p_limit:g}')
-        if not over:
-            self._beyond = 0
-            return
-        self._beyond += 1
-        if self._beyond == c.monitor_periods:
-            self._counts['monitor'] += 1
-            if self._state != FAULT:
-                self._enter_safe(FAULT, f'monitor: {", ".join(over)} for {self._beyond} '
-                                        f'samples (at {stamp_ns * 1e-9:.6f} s)')
-
-    def _set_state(self, state: str, reason: str = '') -> None:
+    # -- the one transition ---------------------------------------------------------------
+    def _go(self, state: str, reason: str = '') -> None:
+        """Go to ``state`` for ``reason`` (kept as :attr:`fault_reason` in ``fault``): every
+        change of :attr:`state` comes here.  To disabled or fault, the safe state starts at
+        the loop's newest time."""
+        self._reason = reason if state == FAULT else ''
+        if state != ENABLED:
+            self._safe.enter(self._config, self._time_ns or 0, self._measurement,
+                             self._written)
         was, self._state = self._state, state
         if was != state and self._notify is not None:
             self._notify(was, state, reason)
-
-    def _enter_safe(self, state: str, reason: str = '') -> None:
-        """Go to ``state`` (disabled or fault); the safe state starts at the newest sample."""
-        self._reason = reason if state == FAULT else ''
-        self._safe_mode = self._config.safe_state
-        self._safe_entry_ns = self._time_ns or 0
-        m = self._measurement
-        self._safe_from = (_clamp((m.pressure_a_pa, m.pressure_b_pa),
-                                  self._config.pressure_max_pa)
-                           if self._safe_mode == 'hold' and m is not None else self._written)
-        self._set_state(state, reason)
-
-    def _fresh(self, muscle: str) -> bool:
-        """Muscle's newest command answers a sample within ``command_timeout_s`` of the
-        newest."""
-        c = self._cmd[MUSCLES.index(muscle)]
-        # in ns: an age of exactly command_timeout_s is fresh, whatever the float rounding
-        return (c is not None and self._stamp_ns - c.stamp_ns
-                <= int(round(self._config.command_timeout_s * 1e9)))
-
-    def _enabled_command(self) -> tuple[float, float]:
-        """The newest commands, blended in from the measured pressures after enable."""
-        pa, pb = self._cmd[0].pressure_pa, self._cmd[1].pressure_pa
-        ramp = self._config.enable_ramp_s
-        if ramp > 0.0:
-            w = ((self._stamp_ns or 0) - self._enable_ns) * 1e-9 / ramp
-            if w < 1.0:
-                return _toward(self._enable_from, (pa, pb), max(w, 0.0))
-        return pa, pb
-
-    def _safe_command(self, at_ns: int | None = None) -> tuple[float, float]:
-        """The safe state at the newest sample (or at ``at_ns``), with its ramp."""
-        if self._safe_mode == 'hold':
-            return self._safe_from
-        ramp = self._config.safe_ramp_s
-        t = ((self._time_ns or 0) if at_ns is None else at_ns) - self._safe_entry_ns
-        w = 1.0 if ramp <= 0.0 else min(max(t * 1e-9 / ramp, 0.0), 1.0)
-        return _toward(self._safe_from, _safe_target(self._safe_mode, self._safe_from,
-                                                     self._config), w)
