@@ -451,6 +451,15 @@ def test_a_users_sweep_gets_the_frequency_response_judged_window_by_window(capsy
     assert 'NRMSE above 0.1 from' in stdout and 'peak +' in stdout
 
 
+def test_the_builtin_sweep_reports_its_peak_and_the_nrmse_crossing_beside_the_3db_point():
+    from pam_actuator.sim.scenarios import get_scenario
+
+    m = run_scenario(get_scenario('bandwidth')).metrics
+    assert m['stable'] is True and m['torque_minus3db_hz'] is None     # above 20 Hz
+    assert m['torque_peak_db'] > 3.0 and 10.0 <= m['torque_peak_hz'] <= 14.0
+    assert 5.0 < m['torque_nrmse_0p1_hz'] < 9.0
+
+
 def test_the_frequency_response_summary_on_a_known_system():
     from pam_actuator.core.metrics import bandwidth_analysis
 
