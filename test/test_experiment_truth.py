@@ -455,7 +455,8 @@ def test_the_builtin_sweep_reports_its_peak_and_the_nrmse_crossing_beside_the_3d
     from pam_actuator.sim.scenarios import get_scenario
 
     m = run_scenario(get_scenario('bandwidth')).metrics
-    assert m['stable'] is True and m['torque_minus3db_hz'] is None     # above 20 Hz
+    assert m['stable'] is True and m['torque_minus3db_hz'] is None
+    assert m['torque_minus3db_hz_reason'] == 'undefined: the gain stays above -3 dB up to 20 Hz'
     assert m['torque_peak_db'] > 3.0 and 10.0 <= m['torque_peak_hz'] <= 14.0
     assert 5.0 < m['torque_nrmse_0p1_hz'] < 9.0
 
@@ -475,6 +476,10 @@ def test_the_frequency_response_summary_on_a_known_system():
     np.testing.assert_allclose(nrmse, [0.0, 0.2 / np.sqrt(2), 0.5 / np.sqrt(2),
                                        0.5 / np.sqrt(2)], atol=1e-3)
     assert 1.0 < bw['nrmse_0p1_hz'] < 2.0 and 4.0 < bw['minus3db_hz'] < 8.0
+    assert 'minus3db_hz_reason' not in bw
+    # a NaN window is not a gain that stays above -3 dB
+    bw = bandwidth_analysis(t, ref, np.where(t > 7.0, np.nan, ref), freqs, dwell, 0.5)
+    assert bw['minus3db_hz'] is None and bw['minus3db_hz_reason'].startswith('non-finite')
 
 
 def test_analysis_bandwidth_needs_one_sweep(tmp_path):

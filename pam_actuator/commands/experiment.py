@@ -249,12 +249,15 @@ def _bandwidth_table(m: dict) -> None:
               f'{row["phase_deg"]:11.1f}   {fmt(row["nrmse"], 3):>6}   {fmt(row["stable"]):>6}')
     top = f'above {rows[-1]["frequency_hz"]:.3g} Hz' if rows else '-'
 
-    def at(value) -> str:
-        return top if value is None else f'{value:.3g} Hz'
+    def at(key: str) -> str:
+        value, why = m[key], m.get(f'{key}_reason', '')
+        if value is not None:
+            return f'{value:.3g} Hz'
+        return f'- ({why})' if why.startswith('non-finite') else top
 
-    print(f'  torque -3 dB frequency: {at(m["torque_minus3db_hz"])}; peak '
+    print(f'  torque -3 dB frequency: {at("torque_minus3db_hz")}; peak '
           f'{m["torque_peak_db"]:+.2f} dB at {m["torque_peak_hz"]:.3g} Hz; NRMSE above '
-          f'{TRACKED_NRMSE:g} from {at(m["torque_nrmse_0p1_hz"])}')
+          f'{TRACKED_NRMSE:g} from {at("torque_nrmse_0p1_hz")}')
 
 
 #: Columns of the --compare tables, in order; those that no controller has a value for are

@@ -145,7 +145,8 @@ def frequency_response(t: np.ndarray, reference: np.ndarray, measured: np.ndarra
     default ``2 pi f t``.  The summary: ``minus3db_hz``, the first -3 dB crossing
     (interpolated in log frequency; the lowest frequency if it starts below; ``None`` if the
     gain never falls below -3 dB), ``peak_db`` and ``peak_hz``, the largest gain, and
-    ``nrmse_0p1_hz``, where the NRMSE first exceeds :data:`TRACKED_NRMSE` (the same way).
+    ``nrmse_0p1_hz``, where the NRMSE first exceeds :data:`TRACKED_NRMSE` (the same way);
+    a ``None`` crossing has a ``<key>_reason`` beside it.
     """
     rows = []
     for a, b, f in windows:
@@ -156,11 +157,26 @@ def frequency_response(t: np.ndarray, reference: np.ndarray, measured: np.ndarra
         rows.append({'frequency_hz': float(f), 'gain_db': 20 * math.log10(max(gain, 1e-12)),
                      'phase_deg': deg, 'nrmse': rmse_nrmse(ref, mea)[1]})
     peak = max(rows, key=lambda r: r['gain_db']) if rows else None
-    return {'response': rows,
-            'minus3db_hz': first_crossing(rows, 'gain_db', -3.0, falling=True),
-            'peak_db': peak['gain_db'] if peak else None,
-            'peak_hz': peak['frequency_hz'] if peak else None,
-            'nrmse_0p1_hz': first_crossing(rows, 'nrmse', TRACKED_NRMSE, falling=False)}
+    out = {'response': rows,
+           'minus3db_hz': first_crossing(rows, 'gain_db', -3.0, falling=True),
+           'peak_db': peak['gain_db'] if peak else None,
+           'peak_hz': peak['frequency_hz'] if peak else None,
+           'nrmse_0p1_hz': first_crossing(rows, 'nrmse', TRACKED_NRMSE, falling=False)}
+    for key, column, stays in (('minus3db_hz', 'gain_db', 'the gain stays above -3 dB'),
+                               ('nrmse_0p1_hz', 'nrmse',
+                                f'the NRMSE stays at or below {TRACKED_NRMSE:g}')):
+        if out[key] is None:
+            out[f'{key}_reason'] = _crossing_reason(rows, column, stays)
+    return out
+
+
+def _crossing_reason(rows: Sequence[Mapping[str, Any]], column: str, stays: str) -> str:
+    """Why :func:`first_crossing` of ``column`` found none (docs/experiments.md)."""
+    if not rows:
+        return 'undefined: no window'
+    if not all(r[column] is not None and math.isfinite(r[column]) for r in rows):
+        return f'non-finite: a window\'s {column} is NaN or infinite'
+    return f'undefined: {stays} up to {rows[-1]["frequency_hz"]:g} Hz'
 
 
 def first_crossing(rows: Sequence[Mapping[str, Any]], key: str, level: float,

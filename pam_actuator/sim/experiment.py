@@ -269,10 +269,14 @@ def _bandwidth_metrics(log: dict[str, np.ndarray], bw: Mapping[str, Any],
                                   bw['phase'])
     for row, (a, b, _) in zip(response['response'], bw['windows']):
         row['stable'] = is_stable(log, (t >= a) & (t < b), dt)
-    return {'bandwidth': response, 'torque_minus3db_hz': response['minus3db_hz'],
-            'torque_peak_db': response['peak_db'], 'torque_peak_hz': response['peak_hz'],
-            'torque_nrmse_0p1_hz': response['nrmse_0p1_hz'],
-            'stable': all(row['stable'] for row in response['response'])}
+    out = {'bandwidth': response, 'torque_peak_db': response['peak_db'],
+           'torque_peak_hz': response['peak_hz'],
+           'stable': all(row['stable'] for row in response['response'])}
+    for key in ('minus3db_hz', 'nrmse_0p1_hz'):
+        out[f'torque_{key}'] = response[key]
+        if f'{key}_reason' in response:
+            out[f'torque_{key}_reason'] = response[f'{key}_reason']
+    return out
 
 
 #: Columns of the loop's per-period rows; the true_* ones are the twin's state after the step.
