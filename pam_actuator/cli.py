@@ -10,8 +10,11 @@ ends the command quietly with status 141.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import signal
 import sys
+import threading
 
 # nothing heavy at import: a Ctrl-C while the commands' modules load (numpy, scipy, rclpy:
 # a second or more) is caught in main, as any later one is
@@ -38,6 +41,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``pam-actuator``: exit 2 with one line for bad input, 130 for Ctrl-C
     (also while the modules load), 141 for a closed stdout."""
+    with _noting_sigint() as interrupted:
+        return _main(argv, interrupted)
+
+
+def _main(argv: list[str] | None, interrupted: list[bool]) -> int:
     command = ''
     try:
         from .core.params import ParameterError
@@ -60,6 +68,36 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f'pam-actuator{command}: interrupted', file=sys.stderr)
         return 130
+    except Exception:
+        # a Ctrl-C inside an extension module's import comes out as that module's error
+        # (numpy: "ImportError: PyCapsule_Import could not import module ..."): it is the
+        # interrupt all the same
+        if not interrupted:
+            raise
+        print(f'pam-actuator{command}: interrupted', file=sys.stderr)
+        return 130
+
+
+@contextlib.contextmanager
+def _noting_sigint():
+    """Where SIGINT has Python's default handler: one that also notes it, for the block.
+    Yields the list that a SIGINT appends to (empty while none came)."""
+    came: list[bool] = []
+    if (signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+            or threading.current_thread() is not threading.main_thread()):
+        yield came           # the caller's own handler, or a thread that cannot set one
+        return
+
+    def on_sigint(signum, frame):
+        came.append(True)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, on_sigint)
+    try:
+        yield came
+    finally:
+        if signal.getsignal(signal.SIGINT) is on_sigint:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def _closed_pipe() -> int:

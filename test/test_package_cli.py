@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -275,6 +276,34 @@ def test_ctrl_c_while_the_modules_load_or_run_is_one_line_and_130(tmp_path, dela
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert 'Traceback' not in err and err.strip().endswith('interrupted'), err
+
+
+def test_an_error_that_a_ctrl_c_caused_while_loading_is_the_interrupt(monkeypatch, capsys):
+    """numpy turns a SIGINT during its import into an ImportError of its own: still 130
+    and one line."""
+    import signal
+    import time
+
+    def build_parser():
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(5.0)
+        except KeyboardInterrupt:
+            raise ImportError('PyCapsule_Import could not import module "datetime"') from None
+
+    monkeypatch.setattr(cli, 'build_parser', build_parser)
+    assert cli.main(['experiment', 'fig7']) == 130
+    err = capsys.readouterr().err
+    assert err.strip() == 'pam-actuator: interrupted' and 'Traceback' not in err, err
+
+
+def test_without_a_ctrl_c_an_error_while_loading_is_raised(monkeypatch):
+    def build_parser():
+        raise ImportError('no module named numpy')
+
+    monkeypatch.setattr(cli, 'build_parser', build_parser)
+    with pytest.raises(ImportError, match='numpy'):
+        cli.main(['experiment', 'fig7'])
 
 
 #: A folder that refuses writes even to root (Linux mounts /proc/sys read-only).
