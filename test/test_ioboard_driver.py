@@ -36,7 +36,9 @@ class Board:
 
     def __init__(self, kind: str, faults: LinkFaults = LinkFaults(), **config) -> None:
         data = load_yaml_text(DEFAULT_CONFIG)
-        data.update({'link_timeout': '1 s', 'board_watchdog': '500 ms', **config})
+        # a stall of this process's threads on a loaded machine is neither a quiet link nor a
+        # lost command unless the test asks for short limits
+        data.update({'link_timeout': '2 s', 'board_watchdog': '2 s', **config})
         self.link = PtyLink() if kind == 'pty' else UdpLink('127.0.0.1', 0)
         del data['udp']
         data['port' if kind == 'pty' else 'udp'] = self.link.path
@@ -91,7 +93,7 @@ def test_driver_reads_the_twin_through_the_board_in_si(kind):
     try:
         driver = IoBoardDriver(settings(), board.config)
         try:
-            assert driver.ack == P.HelloAck(1, driver.ack.board_id, 4, 500, 500, 12, 12)
+            assert driver.ack == P.HelloAck(1, driver.ack.board_id, 4, 500, 2000, 12, 12)
             out = run(driver, 400)
             assert all(isinstance(m, Measurement) for m in out[-100:]), out[-1]
             m = out[-1]
