@@ -204,6 +204,8 @@ def allocator() -> Allocator:
 
 
 _SAVED_ENV: dict[str, str | None] = {}
+#: The run's index into ROS_DOMAINS, handed to the workers of a parallel run (pytest -n).
+_DOMAIN_INDEX = 'PAM_ACTUATOR_TEST_DOMAIN_INDEX'
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -213,9 +215,16 @@ def pytest_configure(config: pytest.Config) -> None:
     starts is on it, whether the test asks for a ROS fixture or not, and no other run's node
     (another developer's, a parallel run) is on it.
     """
-    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE'):
+    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', _DOMAIN_INDEX):
         _SAVED_ENV[key] = os.environ.get(key)
-    os.environ.update(ROS_DOMAIN_ID=str(random.Random(os.getpid()).choice(ROS_DOMAINS)),
+    worker = os.environ.get('PYTEST_XDIST_WORKER', '')        # gw0, gw1, ... under -n
+    if worker and os.environ.get(_DOMAIN_INDEX):
+        # a worker of a parallel run: the domains after its controller's, one per worker
+        index = int(os.environ[_DOMAIN_INDEX]) + 1 + int(worker[2:])
+    else:
+        index = random.Random(os.getpid()).randrange(len(ROS_DOMAINS))
+        os.environ[_DOMAIN_INDEX] = str(index)
+    os.environ.update(ROS_DOMAIN_ID=str(ROS_DOMAINS[index % len(ROS_DOMAINS)]),
                       ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
 
 

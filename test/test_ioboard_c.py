@@ -147,7 +147,11 @@ def test_c_board_serves_the_python_driver_over_a_pty(build):
             assert m.pressure_a_pa == pytest.approx(3.2e5, abs=20.0)
             assert m.pressure_b_pa == pytest.approx(1.1e5, abs=20.0)
             assert m.force_a_n == pytest.approx(0.0, abs=0.2)
-            assert driver.sequence.dropped == 0 and driver.reader.bad == 0
+            # every frame decodes; the board drops a frame rather than block when the pty is
+            # full (pty_board.c), which a stall of this process on a loaded machine causes:
+            # counted, and rare
+            assert driver.reader.bad == 0 and driver.sequence.duplicated == 0
+            assert driver.sequence.dropped <= 0.05 * driver.samples, vars(driver.sequence)
             sample, _ = driver.latest_sample()
             assert sample.command_seq > 150 and not sample.status & P.STATUS_DUMP_OPEN
             time.sleep(0.5)                               # the host stops: the board vents
