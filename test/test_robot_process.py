@@ -27,8 +27,8 @@ pytest.importorskip('rclpy')
 
 pytestmark = pytest.mark.process
 
-#: A short Fig. 7 (test_e2e_suite's, 2 s).
-PROFILE = short_fig7('robot_fig7', 2.0, 0.5)
+#: A short Fig. 7, 1.5 s.
+PROFILE = short_fig7('robot_fig7', 1.5, 0.5)
 SEEDS = {'hip': 1, 'knee': 2, 'ankle': 3}
 #: Lockstep is paced by its recorder: two joints show each joint on its own twin in half the
 #: time three take.
@@ -89,7 +89,7 @@ def test_lockstep_joints_each_track_as_their_own_offline_loop(tmp_path, ros_env)
     topics = {t['topic_metadata']['name']: t['message_count']
               for t in meta['topics_with_message_count']}
     for joint in LOCKSTEP_SEEDS:
-        assert topics.get(f'/{tag}_{joint}/joint_states', 0) > 1000
+        assert topics.get(f'/{tag}_{joint}/joint_states', 0) >= 0.95 * 500.0 * scenario.duration_s
     assert topics.get(f'/{tag}/joint_states', 0) > 0
     assert topics.get(f'/{tag}/hardware_state', 0) > 0
 

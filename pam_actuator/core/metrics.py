@@ -17,7 +17,6 @@ import math
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-from scipy import signal
 
 __all__ = ['tracking', 'lag_ms', 'dominant_frequency_hz', 'sine_response', 'bandwidth_analysis',
            'scenario_metrics', 'find_steps', 'step_response', 'step_metrics', 'saturation',
@@ -51,7 +50,11 @@ def lag_ms(reference: np.ndarray, measured: np.ndarray, dt_s: float,
     n = ref.size
     half_period_s = 0.5 / max(dominant_frequency_hz(ref, dt_s), 1e-12)
     max_k = int(min(max_lag_s / dt_s, half_period_s / dt_s, n // 2))
-    # FFT correlation: O(n log n); np.correlate is O(n^2) and cost as much as the run itself
+    # FFT correlation: O(n log n); np.correlate is O(n^2) and cost as much as the run itself.
+    # scipy.signal is imported here: it takes a second to load, which every command (and
+    # --help) would pay for at start
+    from scipy import signal
+
     corr = signal.correlate(mea, ref, mode='full', method='fft')[n - 1 - max_k:n + max_k]
     # correlation coefficient of each overlap: the raw sum shrinks with |k| (biasing the peak
     # toward 0) and its edges ripple; normalising by the overlap's energies removes both
