@@ -29,7 +29,7 @@ pytestmark = pytest.mark.process
 
 RATE_HZ = 500.0
 #: A short Fig. 7: torque 2.2 Hz +-15 N m with stiffness 60 +-15 N m/rad at 0.37 Hz.
-PROFILE = short_fig7('e2e_fig7', 3.0, 1.0)
+PROFILE = short_fig7('e2e_fig7', 2.0, 0.5)
 CHILDREN = ('hardware_interface', 'force_controller_a', 'force_controller_b', 'allocator',
             'recorder')
 

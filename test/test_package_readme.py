@@ -24,7 +24,9 @@ def test_first_two_commands_set_up_the_venv_and_run_the_main_job_and_the_tests()
         assert ' -e . && ' in command
     assert 'pam-actuator bringup --scenario fig7' in main_job
     assert '--record' in main_job and '--plot' in main_job and '--json' in main_job
-    assert tests.endswith('.venv/bin/python -m pytest -q')
+    # the tests that start no node process on two workers, then those that do, alone
+    assert tests.endswith('.venv/bin/python -m pytest -q -n 2 -m "not process" && '
+                          '.venv/bin/python -m pytest -q -m process')
 
 
 def test_ci_runs_the_readme_test_command_and_fails_on_no_tests():

@@ -88,13 +88,13 @@ TARGETS = (
 #: Durations (s) of the full run and of --quick.
 DURATIONS = {
     False: {'steps': 5000, 'offline_s': 12.0, 'latency_s': 10.0, 'latency_rounds': 2,
-            'deadline_s': 30.0,
+            'deadline_s': 30.0, 'deadline_inner_over_dds': True,
             'pacing_s': 20.0, 'pacing_rounds': 2, 'joints_s': 10.0, 'joints_limit': 4,
             'identify_s': 60.0,
             'identify_repeat': 3, 'ioboard_s': 10.0, 'robot_s': 10.0, 'robot_limit': 4,
             'crosshost_s': 20.0},
     True: {'steps': 300, 'offline_s': 1.0, 'latency_s': 1.0, 'latency_rounds': 1,
-           'deadline_s': 1.0,
+           'deadline_s': 1.0, 'deadline_inner_over_dds': False,
            'pacing_s': 1.0, 'pacing_rounds': 1, 'joints_s': 1.0, 'joints_limit': 1,
            'identify_s': 5.0,
            'identify_repeat': 1, 'ioboard_s': 2.0, 'robot_s': 1.0, 'robot_limit': 1,
@@ -178,9 +178,10 @@ def _ros_phases(out: dict, ros, phases: list[str], d: dict, priority: int) -> No
         _merge(out, 'latency', ros.interleaved(d['latency_s'], rounds=d['latency_rounds']))
     if 'deadline' in phases:
         runs = [(f'one suite alone, {rate:g} Hz', dict(rate_hz=rate)) for rate in (500.0, 1000.0)]
-        runs += [('one composition (bringup --composed) alone, 1 kHz', dict(composed=True)),
-                 ('the composition with its inner topics through DDS, 1 kHz',
-                  dict(composed=True, inner_over_dds=True))]
+        runs += [('one composition (bringup --composed) alone, 1 kHz', dict(composed=True))]
+        if d['deadline_inner_over_dds']:
+            runs += [('the composition with its inner topics through DDS, 1 kHz',
+                      dict(composed=True, inner_over_dds=True))]
         for text, how in runs:
             _phase('deadline', f'{text}, {d["deadline_s"]:g} s{fifo}')
             _merge(out, 'deadline', ros.suite_alone(d['deadline_s'], priority=priority, **how))
