@@ -354,17 +354,11 @@ def test_a_second_bringup_in_a_namespace_in_use_refuses_and_touches_nothing(
         answerer.wait(lambda: answerer.state is not None, 60.0, 'the first suite')
         second = subprocess.run([PAM, 'bringup', '--namespace', ns], capture_output=True,
                                 text=True, timeout=120, env=ros_env, stdin=subprocess.DEVNULL)
+        assert second.returncode == 2, (second.stdout, second.stderr)
         lines = second.stderr.strip().splitlines()
         assert len(lines) == 1, second.stderr
-        if second.returncode == 1 and 'lifecycle configure refused' in lines[0]:
-            # the namespace probe listens for tools.rosutil.PROBE_WAIT_S; when discovery on a
-            # loaded machine takes longer (seen once in a whole-suite run), the second line
-            # refuses: the second hardware interface will not configure beside the first
-            print('the probe missed the first suite; its configure refused:', lines[0])
-        else:
-            assert second.returncode == 2, (second.stdout, second.stderr)
-            assert f'namespace {ns} is in use by {ns}/hardware_interface' in lines[0], lines
-            assert 'started' not in second.stdout
+        assert f'namespace {ns} is in use by {ns}/hardware_interface' in lines[0], lines
+        assert 'started' not in second.stdout
         assert child.poll() is None
         log = child.log_path.read_text()
         assert log.count('configured:') == 1 and 'deactivate' not in log, log

@@ -116,9 +116,11 @@ class StopSignal:
 
 
 #: How long the namespace probe listens for a suite that is already up, s: a node on this host
-#: is discovered within a few of the middleware's initial announcements (0.1 s apart), but a
-#: loaded machine (load 6 on 2 cores) was seen to need more than 1.5 s.
-PROBE_WAIT_S = 3.0
+#: is usually discovered within the middleware's initial announcements (0.1 s apart), but when
+#: those are missed it is found only at the next periodic one, which Fast DDS sends every 3 s
+#: (probes of a running hardware interface were seen to take 0.5-3.3 s, and one of 3 s missed
+#: it): a period and a margin.
+PROBE_WAIT_S = 4.0
 
 
 def suite_nodes_in(namespace: str | Sequence[str], wait_s: float = PROBE_WAIT_S) -> list[str]:
