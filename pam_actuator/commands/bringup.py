@@ -44,6 +44,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.files import run_temp_prefix, sweep_stale_temporaries
+from ..sim.experiment import twin_probe_hz
 from ..sim.scenarios import BUILTIN, Scenario, get_scenario
 from ..errors import UsageError
 from ..tools.suite import default_params_files
@@ -297,7 +298,7 @@ def run(args: argparse.Namespace) -> int:
             try:
                 metrics = analyse(plan.record_dir, settle, end, plan.namespace, plan.plot,
                                   plan.json, extra={**_run_info(plan), **outcome.lateness},
-                                  probe_hz=probe_hz(plan.settings))
+                                  probe_hz=twin_probe_hz(plan.settings))
             except UsageError as e:
                 if not (outcome.fault or outcome.error):
                     raise
@@ -327,14 +328,6 @@ def run(args: argparse.Namespace) -> int:
     if metrics is not None and metrics.get('stable') is False:
         print('pam-actuator bringup: the run was not stable (see the metrics)', file=sys.stderr)
     return 130 if outcome.interrupted and not outcome.played else 0
-
-
-def probe_hz(settings) -> float | None:
-    """The stiffness probe's frequency (Hz) when the settings run the twin's probe, else None
-    (what the bag's analysis takes)."""
-    probed = (settings['twin.link_locked']
-              and settings['twin.stiffness_probe_amplitude_rad'] > 0)
-    return settings['twin.stiffness_probe_frequency_hz'] if probed else None
 
 
 def print_lateness(label: str, late: dict[str, float]) -> None:

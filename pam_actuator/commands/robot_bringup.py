@@ -36,8 +36,9 @@ from typing import Any
 from ..core.robot import JointEntry, Robot, RobotFileError, load_robot
 from ..errors import UsageError
 from ..tools.waiting import Abort, Waiter
+from ..sim.experiment import twin_probe_hz
 from .bringup import (Plan, _Session, enable_until_accepted, first_dead, print_lateness,
-                      probe_hz, stop_recorder, wait_connected)
+                      stop_recorder, wait_connected)
 
 __all__ = ['RobotPlan', 'RobotOutcome', 'run', 'value_text']
 
@@ -240,7 +241,7 @@ def _analyse(plan: RobotPlan, outcome: RobotOutcome) -> list[str]:
             out[entry.name] = analyse(
                 plan.record_dir, p.scenario.settle_s, plan.duration_s, p.namespace, plot, None,
                 extra={**_run_info(p), **outcome.lateness.get(entry.name, {})},
-                probe_hz=probe_hz(p.settings))
+                probe_hz=twin_probe_hz(p.settings))
         except UsageError as e:
             if not (outcome.faulted or outcome.error):
                 raise

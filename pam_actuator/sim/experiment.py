@@ -36,7 +36,8 @@ from .scenarios import Scenario
 from .twin import Twin, gravity_moment_kgm
 
 __all__ = ['ClosedLoop', 'Result', 'run_scenario', 'gravity_torque', 'end_stop_contact',
-           'HAND_STIFFNESS_NM_PER_RAD', 'LOG_KEYS', 'SATURATION_KEYS', 'column_unit']
+           'twin_probe_hz', 'HAND_STIFFNESS_NM_PER_RAD', 'LOG_KEYS', 'SATURATION_KEYS',
+           'column_unit']
 
 #: The experimenter's hand in the gravity test: a stiff PD pull toward the commanded posture.
 HAND_STIFFNESS_NM_PER_RAD = 150.0
@@ -78,6 +79,14 @@ def gravity_torque(settings: Settings, theta_rad: float) -> float:
     return moment * s['gravity_mps2'] * math.cos(theta_rad - s['horizontal_angle_rad'])
 
 
+def twin_probe_hz(settings) -> float | None:
+    """The twin's stiffness probe's frequency, Hz, when the settings run it (a locked link
+    and an amplitude above 0), else None."""
+    probed = (settings['twin.link_locked']
+              and settings['twin.stiffness_probe_amplitude_rad'] > 0.0)
+    return settings['twin.stiffness_probe_frequency_hz'] if probed else None
+
+
 class ClosedLoop:
     """One joint's control loop around a twin.
 
@@ -104,8 +113,7 @@ class ClosedLoop:
         self.stiffness_loop = None
         tau = settings['probe.stiffness_loop_s']
         if tau > 0.0:
-            if not (settings['twin.link_locked']
-                    and settings['twin.stiffness_probe_amplitude_rad'] > 0.0):
+            if twin_probe_hz(settings) is None:
                 raise ValueError(f'probe.stiffness_loop_s = {tau!r}: the loop needs the '
                                  'stiffness probe (twin.link_locked and '
                                  'twin.stiffness_probe_amplitude_rad > 0)')
