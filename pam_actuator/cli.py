@@ -65,14 +65,11 @@ def _main(argv: list[str] | None, interrupted: list[bool]) -> int:
         except (ParameterError, RobotFileError, ScenarioError, UsageError) as e:
             print(f'pam-actuator{command}: error: {e}', file=sys.stderr)
             return 2
-    except KeyboardInterrupt:
-        print(f'pam-actuator{command}: interrupted', file=sys.stderr)
-        return 130
-    except Exception:
+    except (KeyboardInterrupt, Exception) as e:
         # a Ctrl-C inside an extension module's import comes out as that module's error
-        # (numpy: "ImportError: PyCapsule_Import could not import module ..."): it is the
-        # interrupt all the same
-        if not interrupted:
+        # (numpy: "ImportError: PyCapsule_Import could not import module ..."): after a
+        # SIGINT, any error is the interrupt
+        if not (isinstance(e, KeyboardInterrupt) or interrupted):
             raise
         print(f'pam-actuator{command}: interrupted', file=sys.stderr)
         return 130

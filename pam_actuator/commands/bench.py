@@ -85,7 +85,8 @@ TARGETS = (
     ('crosshost_setpoint_latency_p99_us', '-', None),
 )
 
-#: Durations (s) of the full run and of --quick.
+#: The full run's and --quick's durations (s), rounds and limits, and whether the deadline
+#: phase also runs the composition with its inner topics over DDS.
 DURATIONS = {
     False: {'steps': 5000, 'offline_s': 12.0, 'latency_s': 10.0, 'latency_rounds': 2,
             'deadline_s': 30.0, 'deadline_inner_over_dds': True,

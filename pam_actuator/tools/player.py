@@ -53,10 +53,6 @@ MIN_RATE_HZ = 200.0
 RELAY_UPSTREAM = 'lockstep/allocator_force_references'
 #: The longest a paced relay waits for its setpoints to be delivered, s.
 PACE_TIMEOUT_S = 1.0
-#: A paced relay waits every this many samples.  Each wait is about 10 ms (the readers'
-#: acknowledgement), which is also what lets one recorder keep up with three joints: waiting
-#: every 8 samples, the recorder fell seconds behind and did not close its bag on SIGINT.
-PACE_EVERY = 1
 
 
 class SetpointPublisher:
@@ -135,10 +131,12 @@ class LockstepRelay:
 
         qos = qos_latched()
         self.on_sample: Callable[[object], None] | None = None
-        #: If set: every :data:`PACE_EVERY` samples the references are passed on only once
-        #: every subscriber of these setpoints has them, so that a recorder that falls behind
-        #: holds the loop instead of losing messages (a recorder on a busy machine lost
-        #: samples of three lockstep joints).
+        #: If set: each sample's references are passed on only once every subscriber of
+        #: these setpoints has them, so that a recorder that falls behind holds the loop
+        #: instead of losing messages (a recorder on a busy machine lost samples of three
+        #: lockstep joints).  Each wait is about 10 ms (the readers' acknowledgement); waiting
+        #: only every 8th sample, the recorder fell seconds behind and did not close its bag
+        #: on SIGINT.
         self.paced_by: SetpointPublisher | None = None
         self.relayed = 0
         self.downstream = node.create_publisher(JointState, topics.FORCE_REFERENCES, qos)
@@ -148,7 +146,7 @@ class LockstepRelay:
         """First the next setpoint, then the references that let the loop go on."""
         if self.on_sample is not None:
             self.on_sample(msg)
-            if self.paced_by is not None and self.relayed % PACE_EVERY == 0:
+            if self.paced_by is not None:
                 self.paced_by.wait_delivered(PACE_TIMEOUT_S)
         self.downstream.publish(msg)
         self.relayed += 1
